@@ -1,0 +1,81 @@
+# Finds gaitcast's build dependencies in a documented order (docs/architecture.md) and fails with
+# a message that names what is missing and the command that provides it.
+
+# --- Eigen 3.4: system package first, then the cmeel-eigen wheel (pip build requirement).
+find_package(Eigen3 3.4 QUIET NO_MODULE)
+if(NOT TARGET Eigen3::Eigen)
+  find_package(Python3 COMPONENTS Interpreter QUIET)
+  if(Python3_Interpreter_FOUND)
+    execute_process(COMMAND "${Python3_EXECUTABLE}" -m cmeel cmake
+                    OUTPUT_VARIABLE _cmeel_prefix OUTPUT_STRIP_TRAILING_WHITESPACE
+                    RESULT_VARIABLE _cmeel_rc ERROR_QUIET)
+    if(_cmeel_rc EQUAL 0 AND _cmeel_prefix)
+      find_package(Eigen3 3.4 QUIET NO_MODULE PATHS "${_cmeel_prefix}" NO_DEFAULT_PATH)
+    endif()
+  endif()
+endif()
+if(NOT TARGET Eigen3::Eigen)
+  message(FATAL_ERROR
+    "gaitcast: Eigen 3.4 not found.\n"
+    "  Install it with:  sudo apt-get install libeigen3-dev\n"
+    "  or:               python3 -m pip install cmeel-eigen   (found through `python3 -m cmeel cmake`)\n"
+    "  or pass -DEigen3_DIR=<dir containing Eigen3Config.cmake>.")
+endif()
+message(STATUS "gaitcast: Eigen ${Eigen3_VERSION} from ${Eigen3_DIR}")
+
+# --- ONNX Runtime headers (the library is loaded at run time, never linked):
+#   1. ONNXRUNTIME_ROOT (cache or environment): an official release layout with include/
+#   2. the project's bootstrap copy in .deps/onnxruntime (scripts/fetch-ort-headers.sh)
+#   3. the system (Debian 13+: libonnxruntime-dev)
+set(ONNXRUNTIME_ROOT "$ENV{ONNXRUNTIME_ROOT}" CACHE PATH "ONNX Runtime release folder (include/, lib/)")
+find_path(GAITCAST_ORT_INCLUDE_DIR onnxruntime_cxx_api.h
+  HINTS "${ONNXRUNTIME_ROOT}/include" "${ONNXRUNTIME_ROOT}/include/onnxruntime"
+        "${CMAKE_CURRENT_SOURCE_DIR}/.deps/onnxruntime/include"
+  PATH_SUFFIXES onnxruntime onnxruntime/core/session)
+if(NOT GAITCAST_ORT_INCLUDE_DIR)
+  message(FATAL_ERROR
+    "gaitcast: ONNX Runtime headers (onnxruntime_cxx_api.h) not found.\n"
+    "  Run:        scripts/fetch-ort-headers.sh        (copies Debian's headers into .deps/onnxruntime)\n"
+    "  or install: sudo apt-get install libonnxruntime-dev   (Debian 13+)\n"
+    "  or pass:    -DONNXRUNTIME_ROOT=<onnxruntime release folder with include/>")
+endif()
+message(STATUS "gaitcast: ONNX Runtime headers in ${GAITCAST_ORT_INCLUDE_DIR}")
+add_library(gaitcast_ort_headers INTERFACE)
+target_include_directories(gaitcast_ort_headers SYSTEM INTERFACE "${GAITCAST_ORT_INCLUDE_DIR}")
+target_compile_definitions(gaitcast_ort_headers INTERFACE ORT_API_MANUAL_INIT)
+
+# A library for the ctest run: GAITCAST_ORT_LIBRARY, ONNXRUNTIME_ROOT/lib, the system, or the PyPI
+# wheel of the Python found at configure time. Tests that need it skip with a reason when absent.
+set(GAITCAST_ORT_LIBRARY "$ENV{GAITCAST_ORT_LIBRARY}" CACHE FILEPATH "libonnxruntime used by ctest")
+if(NOT GAITCAST_ORT_LIBRARY)
+  find_library(_ort_lib NAMES onnxruntime libonnxruntime.so.1 HINTS "${ONNXRUNTIME_ROOT}/lib")
+  if(_ort_lib)
+    set(GAITCAST_ORT_LIBRARY "${_ort_lib}" CACHE FILEPATH "" FORCE)
+  else()
+    find_package(Python3 COMPONENTS Interpreter QUIET)
+    if(Python3_Interpreter_FOUND)
+      execute_process(COMMAND "${Python3_EXECUTABLE}" -c
+        "import glob,os,importlib.util as u;s=u.find_spec('onnxruntime');d=os.path.join(os.path.dirname(s.origin),'capi');print(sorted(glob.glob(os.path.join(d,'libonnxruntime.so*')))[-1])"
+        OUTPUT_VARIABLE _ort_wheel_lib OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE _rc)
+      if(_rc EQUAL 0 AND EXISTS "${_ort_wheel_lib}")
+        set(GAITCAST_ORT_LIBRARY "${_ort_wheel_lib}" CACHE FILEPATH "" FORCE)
+      endif()
+    endif()
+  endif()
+endif()
+message(STATUS "gaitcast: ONNX Runtime library for tests: ${GAITCAST_ORT_LIBRARY}")
+
+# --- GoogleTest (Debian libgtest-dev).
+macro(gaitcast_find_gtest)
+  find_package(GTest QUIET)
+  if(NOT GTest_FOUND)
+    message(FATAL_ERROR
+      "gaitcast: GoogleTest not found (needed for the C++ tests).\n"
+      "  Install it with:  sudo apt-get install libgtest-dev\n"
+      "  or configure with -DGAITCAST_BUILD_TESTS=OFF to skip the C++ tests.")
+  endif()
+  include(GoogleTest)
+endmacro()
+
+# Every test process runs with ONNX Runtime telemetry off.
+set(GAITCAST_TEST_ENV "ORT_DISABLE_TELEMETRY=1" "GAITCAST_ORT_LIBRARY=${GAITCAST_ORT_LIBRARY}")

@@ -1,0 +1,20 @@
+add_library(gaitcast_core STATIC
+  src/sos_cascade.cpp
+  src/emg_preprocessor.cpp
+  src/ort_session.cpp
+)
+target_include_directories(gaitcast_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(gaitcast_core PUBLIC Eigen3::Eigen gaitcast_ort_headers ${CMAKE_DL_LIBS}
+                      PRIVATE gaitcast_warnings)
+
+if(GAITCAST_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()
+
+if(GAITCAST_PYTHON)
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(_core MODULE bindings/module.cpp bindings/dsp.cpp bindings/ort.cpp)
+  target_link_libraries(_core PRIVATE gaitcast_core gaitcast_warnings)
+  install(TARGETS _core DESTINATION gaitcast)
+endif()

@@ -1,0 +1,1 @@
+"""Benchmarks. Each module adds `gaitcast bench <name>`; every one takes `--json FILE`."""

@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# One-time (and fast re-run) set-up of everything gaitcast's build and tests need:
+# system packages, ONNX Runtime headers, and a virtual environment in .venv.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-python3}
+VENV=${VENV:-.venv}
+
+# --- system packages (Debian 12/13)
+need=()
+command -v g++ >/dev/null || need+=(g++)
+command -v ninja >/dev/null || need+=(ninja-build)
+command -v socat >/dev/null || need+=(socat)
+[ -f /usr/include/eigen3/Eigen/Core ] || need+=(libeigen3-dev)
+[ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
+$PY -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
+if [ ${#need[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ]; then
+    echo "gaitcast setup: installing ${need[*]}"
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
+  else
+    echo "gaitcast setup: missing system packages. Run:" >&2
+    echo "  sudo apt-get update && sudo apt-get install -y ${need[*]}" >&2
+    exit 1
+  fi
+fi
+command -v cmake >/dev/null || { echo "gaitcast setup: cmake missing: pip install cmake (or apt-get install cmake)" >&2; exit 1; }
+
+# --- ONNX Runtime headers (the library itself comes from the onnxruntime wheel at run time)
+bash scripts/fetch-ort-headers.sh .deps/onnxruntime
+
+# --- virtual environment
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "gaitcast setup: creating $VENV"
+  $PY -m venv "$VENV"
+fi
+stamp="$VENV/.gaitcast-requirements-$(sha256sum requirements-dev.txt | cut -c1-16)"
+if [ ! -f "$stamp" ]; then
+  echo "gaitcast setup: installing Python requirements into $VENV"
+  "$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
+  # torch first and alone: the pin resolves to the local CPU build, never a CUDA download.
+  "$VENV/bin/python" -m pip install -q torch==2.13.0 2>&1 | grep -v "^WARNING: Location" || true
+  "$VENV/bin/python" -m pip install -q -r requirements-dev.txt 2>&1 | grep -v "^WARNING: Location" || true
+  "$VENV/bin/python" -c "import torch, onnxruntime, scipy, serial, can" \
+    || { echo "gaitcast setup: Python requirements failed to install" >&2; exit 1; }
+  rm -f "$VENV"/.gaitcast-requirements-*
+  touch "$stamp"
+fi
