@@ -4,6 +4,7 @@ add_library(gaitcast_core STATIC
   src/ort_session.cpp
 )
 target_include_directories(gaitcast_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_options(gaitcast_core PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3>)
 target_link_libraries(gaitcast_core PUBLIC Eigen3::Eigen gaitcast_ort_headers ${CMAKE_DL_LIBS}
                       PRIVATE gaitcast_warnings)
 

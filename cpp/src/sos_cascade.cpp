@@ -23,24 +23,23 @@ void SosCascade::reset() { std::fill(state_.begin(), state_.end(), 0.0); }
 
 void SosCascade::process_inplace(double* data, std::size_t n) {
   const int S = sections();
-  const int C = channels_;
-  // Section-outer, sample-inner per channel keeps the state and coefficients in registers.
-  for (int c = 0; c < C; ++c) {
-    double* st = state_.data() + static_cast<std::size_t>(c) * S * 2;
-    for (int s = 0; s < S; ++s) {
-      const double b0 = sos_(s, 0), b1 = sos_(s, 1), b2 = sos_(s, 2);
-      const double a1 = sos_(s, 4), a2 = sos_(s, 5);
-      double z0 = st[2 * s], z1 = st[2 * s + 1];
-      double* x = data + c;
-      for (std::size_t i = 0; i < n; ++i, x += C) {
-        const double xi = *x;
-        const double y = b0 * xi + z0;
-        z0 = b1 * xi - a1 * y + z1;
-        z1 = b2 * xi - a2 * y;
-        *x = y;
+  const std::size_t C = static_cast<std::size_t>(channels_);
+  // Section-outer, sample-middle, channel-inner: the channels are independent recursions, so the
+  // inner loop over them runs in parallel (SIMD/ILP) instead of one latency-bound chain at a time.
+  for (int s = 0; s < S; ++s) {
+    const double b0 = sos_(s, 0), b1 = sos_(s, 1), b2 = sos_(s, 2);
+    const double a1 = sos_(s, 4), a2 = sos_(s, 5);
+    double* __restrict z0 = state_.data() + (2 * static_cast<std::size_t>(s)) * C;
+    double* __restrict z1 = z0 + C;
+    double* x = data;
+    for (std::size_t i = 0; i < n; ++i, x += C) {
+      for (std::size_t c = 0; c < C; ++c) {
+        const double xi = x[c];
+        const double y = b0 * xi + z0[c];
+        z0[c] = b1 * xi - a1 * y + z1[c];
+        z1[c] = b2 * xi - a2 * y;
+        x[c] = y;
       }
-      st[2 * s] = z0;
-      st[2 * s + 1] = z1;
     }
   }
 }

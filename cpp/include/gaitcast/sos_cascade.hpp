@@ -29,7 +29,7 @@ class SosCascade {
  private:
   SosMatrix sos_;
   int channels_;
-  // state_[(ch * sections + s) * 2 + k]
+  // state_[(2 * section + k) * channels + ch]: channel-contiguous for the inner loop
   std::vector<double> state_;
 };
 
