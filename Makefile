@@ -22,10 +22,12 @@ test-cpp: setup
 test-cpp-asan: setup
 	cmake -S . -B $(BUILD)/asan -G Ninja -DCMAKE_BUILD_TYPE=Debug -DGAITCAST_WERROR=ON -DGAITCAST_SANITIZE=ON -DPython3_EXECUTABLE=$(abspath $(VPY)) >/dev/null
 	cmake --build $(BUILD)/asan
-	ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 ctest --test-dir $(BUILD)/asan --output-on-failure
+	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 ctest --test-dir $(BUILD)/asan --output-on-failure
 
+# pytest exits 5 when it collected nothing: that is a broken suite, reported as such.
 test-py: dev
-	ORT_DISABLE_TELEMETRY=1 $(VPY) -m pytest -q tests
+	@ORT_DISABLE_TELEMETRY=1 $(VPY) -m pytest -q tests; rc=$$?; \
+	  if [ $$rc -eq 5 ]; then echo "pytest collected no tests: the suite is broken" >&2; fi; exit $$rc
 
 test: test-cpp test-cpp-asan test-py
 
