@@ -8,3 +8,6 @@ endfunction()
 
 gaitcast_cpp_test(test_dsp test_sos_cascade.cpp test_emg_preprocessor.cpp)
 gaitcast_cpp_test(test_ort test_ort_session.cpp)
+gaitcast_cpp_test(test_dsp_alloc test_dsp_alloc.cpp)
+# GCC pairs the counting operator new with free() and warns; the pairing is deliberate there.
+target_compile_options(test_dsp_alloc PRIVATE -Wno-mismatched-new-delete)
