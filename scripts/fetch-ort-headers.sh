@@ -15,7 +15,8 @@ cat > "$work/sources.list" <<SRC
 deb [signed-by=/usr/share/keyrings/debian-archive-keyring.gpg] http://deb.debian.org/debian trixie main
 SRC
 opts=(-o Dir::Etc::SourceList="$work/sources.list" -o Dir::Etc::SourceParts=/dev/null
-      -o Dir::State::Lists="$work/lists" -o Dir::Cache="$work/cache" -o Debug::NoLocking=1)
+      -o Dir::State::Lists="$work/lists" -o Dir::Cache="$work/cache" -o Debug::NoLocking=1
+      -o APT::Sandbox::User=root)
 echo "gaitcast: fetching ONNX Runtime headers (Debian trixie libonnxruntime-dev) into $DEST"
 apt-get "${opts[@]}" -qq update
 ( cd "$work" && apt-get "${opts[@]}" -qq download libonnxruntime-dev )
