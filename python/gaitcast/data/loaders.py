@@ -1,0 +1,68 @@
+"""`load_dataset(path, format=None)`: one entry point for every supported format, auto-detected.
+
+Detection: a folder with manifest.json is native; a .c3d file (or a folder of them) is C3D; a .csv
+file (or folder of them) is CSV; a text file whose header starts with the Biometrics DataLOG lines
+("File Name:", "Channel N: ...") or a folder of such files is UCI.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from gaitcast.data.recording import Dataset
+from gaitcast.errors import DataError
+
+FORMATS = ("native", "uci", "csv", "c3d")
+
+
+def _files(path: Path, suffixes) -> list[Path]:
+    return sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in suffixes)
+
+
+def detect_format(path) -> str:
+    from gaitcast.data import native, uci
+
+    p = Path(path)
+    if not p.exists():
+        raise DataError(f"{p}: no such file or folder; give a dataset folder, a UCI .txt, a .csv or a .c3d file")
+    if p.is_dir():
+        if native.is_native(p):
+            return "native"
+        if _files(p, {".c3d"}):
+            return "c3d"
+        if _files(p, {".csv"}):
+            return "csv"
+        if any(uci.looks_like_uci(f) for f in p.rglob("*.txt")):
+            return "uci"
+        raise DataError(f"{p}: no recognisable dataset (no manifest.json, .c3d, .csv or UCI .txt files); "
+                        "name the format with --format native|uci|csv|c3d")
+    suf = p.suffix.lower()
+    if suf == ".c3d":
+        return "c3d"
+    if suf == ".csv":
+        return "csv"
+    if p.name == "manifest.json":
+        return "native"
+    if uci.looks_like_uci(p):
+        return "uci"
+    raise DataError(f"{p}: unrecognised file type; name the format with --format native|uci|csv|c3d")
+
+
+def load_dataset(path, format: str | None = None, **options) -> Dataset:
+    """Load a dataset of any supported format (see module docstring); `options` go to the loader."""
+    p = Path(path)
+    fmt = (format or detect_format(p)).lower()
+    if fmt not in FORMATS:
+        raise DataError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
+    if not p.exists():
+        raise DataError(f"{p}: no such file or folder")
+    if fmt == "native":
+        from gaitcast.data.native import load_native
+        return load_native(p.parent if p.is_file() else p)
+    if fmt == "uci":
+        from gaitcast.data.uci import load_uci
+        return load_uci(p, **options)
+    if fmt == "csv":
+        from gaitcast.data.csvfmt import load_csv
+        return load_csv(p, **options)
+    from gaitcast.data.c3d import load_c3d
+    return load_c3d(p, **options)
