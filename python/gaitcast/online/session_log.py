@@ -48,8 +48,11 @@ TEXT_COLUMNS = {"action"}
 def _cell(v) -> str:
     if v is None:
         return ""
-    if isinstance(v, float):
-        return "" if not math.isfinite(v) else repr(round(v, 6))
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return "" if not math.isfinite(f) else repr(round(f, 6))
+    if isinstance(v, (np.integer, np.bool_)):
+        return str(v.item())
     return str(v)
 
 
