@@ -58,23 +58,8 @@ def test_bad_config():
 def test_knee_angle_is_predictable_from_emg_envelopes(small_synth):
     """Learnability: a ridge regression on causal EMG envelopes of the last second predicts the
     angle 50 ms ahead on a held-out trial of the same subject (the EMG drives timing and amplitude)."""
-    from scipy import signal
-
-    from gaitcast.data import WindowSpec, window_starts
-    from gaitcast.data.masks import rectified
-
-    def feats(r):
-        y = rectified(r)
-        env = signal.sosfilt(signal.butter(2, 6, fs=r.emg_fs, output="sos"), y, axis=0)
-        lab = gait_labels(r)
-        s = window_starts(y.shape[0], r.emg_fs, WindowSpec(), lab.valid)
-        X = np.log(np.maximum(np.stack([env[i:i + 1200:60].ravel() for i in s]), 0) + 1e-4)
-        return X, lab.angle[s + 1199 + 60]
+    from gaitcast.data.learnability import ridge_r2
 
     a, b = small_synth.select(subjects=["S02"]).recordings
-    (Xa, ya), (Xb, yb) = feats(a), feats(b)
-    m, sd = Xa.mean(0), Xa.std(0) + 1e-9
-    A, B = np.c_[(Xa - m) / sd, np.ones(len(Xa))], np.c_[(Xb - m) / sd, np.ones(len(Xb))]
-    w = np.linalg.solve(A.T @ A + 10 * np.eye(A.shape[1]), A.T @ ya)
-    r2 = 1 - np.mean((B @ w - yb) ** 2) / np.var(yb)
-    assert r2 > 0.8
+    r2, rmse = ridge_r2(a, b)
+    assert r2 > 0.8 and rmse < 8.0

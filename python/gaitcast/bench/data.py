@@ -3,6 +3,7 @@
 - masks: activation masks for 3 minutes of 8-channel 1200 Hz EMG (filter + rectify, detect, labels,
   principal mask) -- goal <= 1 s; ratio = goal / measured.
 - synth: generation speed -- goal >= 50x real time; ratio = measured / goal.
+- learnability: R2 of a ridge baseline on EMG envelopes (not a speed figure; a sanity check).
 """
 from __future__ import annotations
 
@@ -47,7 +48,15 @@ def _run(args) -> int:
     fig = {"mask_3min_8ch_1200hz_s": round(t_mask, 4), "mask_goal_s": 1.0, "mask_ratio": round(1.0 / t_mask, 2),
            "synth_x_realtime": round(speed, 1), "synth_goal_x": 50.0, "synth_ratio": round(speed / 50.0, 2),
            "cores": 1}
+    from gaitcast.data.learnability import ridge_r2
+
+    small = generate(subjects=3, speeds=(3.0,), trials=2, duration_s=20, seed=0)
+    r2 = [ridge_r2(*small.select(subjects=[s]).recordings) for s in small.subjects()]
+    fig["learnability_ridge_r2"] = [round(a, 3) for a, _ in r2]
+    fig["learnability_ridge_rmse_deg"] = [round(b, 2) for _, b in r2]
     print(f"masks, 3 min x 8 ch x 1200 Hz: {t_mask:.3f} s (goal <= 1 s; {fig['mask_ratio']}x under the goal)")
     print(f"synthetic generation: {speed:.0f}x real time (goal >= 50x; ratio {fig['synth_ratio']})")
+    print("learnability (ridge on causal envelopes, small default, trial 1 -> trial 2, per subject): "
+          f"R2 {fig['learnability_ridge_r2']}, RMSE {fig['learnability_ridge_rmse_deg']} deg")
     write_json(args.json, fig)
     return 0
