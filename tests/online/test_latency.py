@@ -22,8 +22,10 @@ def _rows(n=100, period_us=50_000, jitter_us=None, wire_us=400, apply_us=600):
 
 
 def test_stages_and_total_are_differences_of_stamps():
-    st = stage_ms(_rows())
-    assert np.allclose(st["queue"], 0.1) and np.allclose(st["compute"], 1.0)
+    r = _rows()
+    r["compute_us"] = np.full(100, 700.0)
+    st = stage_ms(r)
+    assert np.allclose(st["queue"], 0.1) and np.allclose(st["compute"], 0.7) and np.allclose(st["wait"], 0.3)
     assert np.allclose(st["send"], 0.1) and np.allclose(st["wire"], 0.4)
     assert np.allclose(st["device"], 0.6) and np.allclose(st["total"], 2.2)
 
@@ -32,7 +34,7 @@ def test_total_falls_back_to_rx_without_apply():
     r = _rows()
     r["t_apply_us"] = np.full(100, np.nan)
     s = latency_summary(r, horizon_ms=50, period_ms=50)
-    assert s["e2e_p50_ms"] == pytest.approx(1.6) and not s["e2e_includes_apply"]
+    assert s["e2e_p50_ms"] == pytest.approx(1.6) and s["e2e_ends_at"] == "rx"
     assert s["stages_ms"]["device"]["n"] == 0
 
 
@@ -47,6 +49,23 @@ def test_summary_percentiles_lead_time_and_no_misses():
     assert s["lead_time_min_ms"] == pytest.approx(50 - 5.2)
     assert s["missed_deadlines"] == 0
     assert s["send_jitter_ms"]["max"] == pytest.approx(0.0)
+
+
+def test_total_ends_at_the_reply_without_device_clock():
+    r = _rows()
+    r["t_apply_us"] = r["t_rx_us"] = np.full(100, np.nan)
+    r["t_reply_us"] = r["t_written_us"] + 900
+    s = latency_summary(r, 50, 50)
+    assert s["e2e_ends_at"] == "reply" and s["e2e_p50_ms"] == pytest.approx(2.1)
+
+
+def test_policy_rows_are_not_deadline_misses():
+    r = _rows(6)
+    r["action"] = np.array(["sent", "stale", "held", "safe", "sent", "sent"], dtype=object)
+    r["t_written_us"][1] = r["t_written_us"][3] = np.nan       # stale and safe rows are not sent
+    s = latency_summary(r, 50, 50)
+    assert s["missed_deadlines"] == 1                          # only the stale one
+    assert s["stages_ms"]["total"]["n"] == 3                   # latency over sent targets only
 
 
 def test_missed_deadlines_count_late_unsent_and_skipped():

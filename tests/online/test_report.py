@@ -19,12 +19,12 @@ def _session(folder, n=200):
         ts = 0.05 * (i + 12)
         true = 30 + 25 * np.sin(2 * np.pi * ts)
         a = t0 + i * 50_000 + int(rng.integers(0, 200))
-        held = i == 50
-        w.row(seq=None if held else i, sample_index=100 * (i + 12), t_stream_s=ts,
+        stale = i == 50
+        w.row(seq=None if stale else i, sample_index=100 * (i + 12), t_stream_s=ts,
               angle_deg=true + rng.normal(0, 2), true_deg=true, t_arrival_us=a, t_handover_us=a + 50,
-              t_ready_us=a + 900, t_written_us=None if held else a + 1000,
-              t_rx_us=None if held else a + 1400, t_apply_us=None if held else a + 2000,
-              measured_deg=None if held else true - 1, action="held" if held else "sent")
+              t_ready_us=a + (60_000 if stale else 900), t_written_us=None if stale else a + 1000,
+              t_rx_us=None if stale else a + 1400, t_apply_us=None if stale else a + 2000,
+              measured_deg=None if stale else true - 1, action="stale" if stale else "sent")
     w.event("source_stall", t0 + 10, gap_ms=300.0)
     w.close()
 
@@ -39,8 +39,8 @@ def test_report_files_and_numbers(tmp_path):
     log = load_session(tmp_path / "s")
     ref = latency_summary(log.columns, 50.0, 50.0, skipped_boundaries=1)
     assert s["e2e_p99_ms"] == ref["e2e_p99_ms"] == pytest.approx(2.0)
-    assert s["missed_deadlines"] == 2          # one held (never written) + one skipped boundary
-    assert s["targets_sent"] == 199 and s["targets_held"] == 1 and s["telemetry_received"] == 199
+    assert s["missed_deadlines"] == 2          # one stale (never written) + one skipped boundary
+    assert s["targets_sent"] == 199 and s["targets_held"] == 0 and s["telemetry_received"] == 199
     assert 1.0 < s["rmse_online"] < 3.0
     saved = json.loads((tmp_path / "s" / "summary.json").read_text())
     assert saved["lead_time_ms"] == pytest.approx(48.0)

@@ -23,12 +23,12 @@ def unwrap32(device_us: int, near_host_us: int) -> int:
     return near_host_us + delta
 
 
-def sleep_until_us(deadline_us: int, spin_us: int = 300) -> None:
-    """Sleep to an absolute monotonic deadline: coarse sleep, then a short spin, so pacing does not
-    drift with the sleep's own overshoot."""
+def sleep_until_us(deadline_us: int) -> None:
+    """Sleep to an absolute monotonic deadline. Deadlines are absolute, so a sleep's overshoot
+    (tens of µs on Linux) never accumulates. No spinning: a spinning Python thread holds the GIL
+    the runtime loop's sink needs."""
     while True:
         left = deadline_us - now_us()
         if left <= 0:
             return
-        if left > spin_us:
-            time.sleep((left - spin_us) / 1e6)
+        time.sleep(left / 1e6)

@@ -8,9 +8,9 @@ Every target carries host-clock timestamps (µs, CLOCK_MONOTONIC) taken where it
     written   the SET_TARGET frame was written to the link
     rx        the device received it (TELEMETRY t_rx_us, unwrapped)
     apply     the device controller applied it (simulator's apply log; optional)
+    reply     the host read the device's answer (TELEMETRY, or the CAN reply)
 
-Stages are the differences between consecutive stamps; `total` runs from arrival to apply (to rx
-when no apply time is known). The prediction is for `horizon_ms` after the window's end, so the
+Stages are the differences between consecutive stamps (see `stage_ms`). The prediction is for `horizon_ms` after the window's end, so the
 lead time - how far ahead of the real knee the target reaches the actuator - is horizon - total.
 """
 from __future__ import annotations
@@ -20,26 +20,51 @@ from dataclasses import dataclass
 
 import numpy as np
 
-STAMPS = ("arrival", "handover", "ready", "written", "rx", "apply")
-STAGES = (
+STAMPS = ("arrival", "handover", "ready", "written", "rx", "apply", "reply")
+STAGES = (  # name, from, to (consecutive stamps; "wait" and "compute" split handover -> ready)
     ("queue", "arrival", "handover"),
-    ("compute", "handover", "ready"),
+    ("wait", "handover", "ready"),
+    ("compute", None, None),
     ("send", "ready", "written"),
     ("wire", "written", "rx"),
     ("device", "rx", "apply"),
 )
+STAGE_NAMES = tuple(s[0] for s in STAGES) + ("total",)
+
+
+def _col(rows, name, n):
+    v = np.asarray(rows.get(name, []), dtype=np.float64)
+    return v if v.size == n else np.full(n, np.nan)
 
 
 def stage_ms(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Stage durations in ms from stamp columns `t_<stamp>_us` (NaN where a stamp is missing),
-    plus `total` (arrival -> apply, or -> rx where apply is unknown)."""
-    t = {s: np.asarray(rows.get(f"t_{s}_us", []), dtype=np.float64) for s in STAMPS}
-    n = max((v.size for v in t.values()), default=0)
-    t = {s: (v if v.size == n else np.full(n, np.nan)) for s, v in t.items()}
-    out = {name: (t[b] - t[a]) / 1000.0 for name, a, b in STAGES}
-    end = np.where(np.isfinite(t["apply"]), t["apply"], t["rx"])
+    """Stage durations in ms from the stamp columns `t_<stamp>_us` and `compute_us` (NaN where a
+    stamp is missing). `wait` is the time a block sat in the loop's queue until its cycle, i.e.
+    handover -> ready minus the runtime's own compute time. `total` runs from arrival to apply;
+    without apply times to device receive; without those (CAN has no device clock) to the host
+    reading the reply, an upper bound."""
+    n = max((np.asarray(rows.get(f"t_{s}_us", [])).size for s in STAMPS), default=0)
+    t = {s: _col(rows, f"t_{s}_us", n) for s in STAMPS}
+    compute = _col(rows, "compute_us", n)
+    out = {}
+    for name, a, b in STAGES:
+        if name == "compute":
+            out[name] = compute / 1000.0
+        elif name == "wait":
+            out[name] = (t[b] - t[a] - np.nan_to_num(compute)) / 1000.0
+        else:
+            out[name] = (t[b] - t[a]) / 1000.0
+    end = np.where(np.isfinite(t["apply"]), t["apply"], np.where(np.isfinite(t["rx"]), t["rx"], t["reply"]))
     out["total"] = (end - t["arrival"]) / 1000.0
     return out
+
+
+def total_ends_at(rows) -> str:
+    """Which stamp the total latency ends at: apply, rx or reply."""
+    for s in ("apply", "rx", "reply"):
+        if np.isfinite(np.asarray(rows.get(f"t_{s}_us", []), dtype=np.float64)).any():
+            return s
+    return "none"
 
 
 @dataclass(frozen=True)
@@ -91,16 +116,27 @@ def latency_summary(rows: dict[str, np.ndarray], horizon_ms: float, period_ms: f
     """The numbers the report and summary.json show: per-stage and total p50/p99/max, lead time
     (horizon minus total; its p50 and the worst case, from the total's p99 and max), missed
     deadlines (late or unsent targets plus stride boundaries the loop skipped) and send jitter."""
+    rows = dict(rows)
+    action = rows.get("action")
+    if action is not None and len(action):
+        # Deadlines and latency concern the targets the loop produced: those sent, and those
+        # dropped as stale; holds and safe-state rows are the fault policy's, reported apart.
+        action = np.asarray(action, dtype=object)
+        timed = (action == "sent") | (action == "stale")
+        missed = missed_deadlines(np.asarray(rows["t_arrival_us"], float)[timed],
+                                  np.asarray(rows["t_written_us"], float)[timed], period_ms)
+        sent = action == "sent"
+        rows = {k: (np.asarray(v)[sent] if np.asarray(v).size == action.size else v) for k, v in rows.items()}
+    else:
+        missed = missed_deadlines(rows.get("t_arrival_us", []), rows.get("t_written_us", []), period_ms)
     st = stage_ms(rows)
     stages = {k: Summary.of(v).as_dict() for k, v in st.items()}
     total = stages["total"]
     jitter = send_jitter_ms(rows.get("t_written_us", []), period_ms)
-    missed = missed_deadlines(rows.get("t_arrival_us", []), rows.get("t_written_us", []), period_ms)
     return {
         "stages_ms": stages,
         "e2e_p50_ms": total["p50"], "e2e_p99_ms": total["p99"], "e2e_max_ms": total["max"],
-        "e2e_includes_apply": bool(np.isfinite(np.asarray(rows.get("t_apply_us", []),
-                                                          dtype=np.float64)).any()),
+        "e2e_ends_at": total_ends_at(rows),
         "lead_time_ms": horizon_ms - total["p50"] if total["n"] else math.nan,
         "lead_time_p99_ms": horizon_ms - total["p99"] if total["n"] else math.nan,
         "lead_time_min_ms": horizon_ms - total["max"] if total["n"] else math.nan,

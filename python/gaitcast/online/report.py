@@ -12,18 +12,23 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitcast.online.latency import STAGES, latency_summary, send_jitter_ms, stage_ms
+from gaitcast.online.latency import STAGE_NAMES, latency_summary, send_jitter_ms, stage_ms
 from gaitcast.online.metrics import accuracy
 from gaitcast.online.session_log import SessionLog, load_session
 
 STAGE_HELP = {
-    "queue": "block arrival -> handed to the runtime",
+    "queue": "block arrival -> handed to the runtime loop",
+    "wait": "in the loop's queue until its 50 ms cycle",
     "compute": "runtime: filter, timing predictor, mask, model, safety",
     "send": "prediction ready -> SET_TARGET frame written",
     "wire": "frame written -> device received it (t_rx_us)",
     "device": "device received -> controller applied it",
-    "total": "block arrival -> applied (or received, without apply times)",
+    "total": "block arrival -> applied (or received / reply read, without later stamps)",
 }
+
+
+END_TEXT = {"apply": "device apply", "rx": "device receive (no apply times logged)",
+            "reply": "the host reading the device's reply (no device clock on this link: an upper bound)"}
 
 
 def session_summary(log: SessionLog) -> dict:
@@ -88,8 +93,10 @@ def _figures(log: SessionLog, out: Path) -> dict[str, str]:
     files["angles"] = "angles.png"
 
     st = stage_ms(c)
-    names = [s[0] for s in STAGES] + ["total"]
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5))
+    names = list(STAGE_NAMES)
+    fig, axes = plt.subplots(2, 4, figsize=(13, 5.5))
+    for ax in axes.ravel()[len(names):]:
+        ax.axis("off")
     for ax, name in zip(axes.ravel(), names):
         v = st[name][np.isfinite(st[name])]
         if v.size:
@@ -157,7 +164,7 @@ def write_report(session, out=None, extra_md: str = "", extra_summary: dict | No
     lines += [
         "", f"Lead time (horizon − total latency): p50 {_fmt(s['lead_time_ms'])} ms, worst "
         f"{_fmt(s['lead_time_min_ms'])} ms. Total latency ends at "
-        f"{'device apply' if s['e2e_includes_apply'] else 'device receive (no apply times logged)'}.", "",
+        f"{END_TEXT.get(s['e2e_ends_at'], 'n/a')}.", "",
         f"![latency]({files['latency']})", "",
         "## Deadlines", "",
         f"Missed deadlines: **{s['missed_deadlines']}** (a target not written within one period of "

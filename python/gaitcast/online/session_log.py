@@ -36,11 +36,13 @@ COLUMNS = (
     "compute_us",       # runtime's own compute time for this prediction
     "true_deg",         # recorded angle at t_stream_s + horizon (replay sources only)
     "t_arrival_us", "t_handover_us", "t_ready_us", "t_written_us", "t_rx_us", "t_apply_us",
+    "t_reply_us",       # host read the device's answer
     "measured_deg", "measured_vel_dps", "torque_nm", "device_state", "device_faults",
-    "action",           # what the policy did: sent, held, safe, none
+    "action",           # sent | stale (older than a period: dropped) | held (source stalled:
+                        # last safe target repeated) | safe (device not active: nothing sent)
 )
 INT_COLUMNS = {"seq", "sample_index", "flags", "compute_us", "t_arrival_us", "t_handover_us",
-               "t_ready_us", "t_written_us", "t_rx_us", "t_apply_us", "device_state",
+               "t_ready_us", "t_written_us", "t_rx_us", "t_apply_us", "t_reply_us", "device_state",
                "device_faults"}
 TEXT_COLUMNS = {"action"}
 
