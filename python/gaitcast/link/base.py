@@ -1,0 +1,124 @@
+"""The abstract exoskeleton link and its statistics (one module per interface implements it)."""
+from __future__ import annotations
+
+import abc
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+from gaitcast.errors import GaitcastError
+from gaitcast.link.protocol import Config, Status, Telemetry
+
+
+class LinkError(GaitcastError):
+    """The link failed: the device did not answer, refused a command, or the port vanished."""
+
+
+def now_us() -> int:
+    """CLOCK_MONOTONIC microseconds modulo 2^32: the time base shared with the device."""
+    return (time.monotonic_ns() // 1000) & 0xFFFFFFFF
+
+
+def wrap_diff_us(later: int, earlier: int) -> int:
+    d = (later - earlier) & 0xFFFFFFFF
+    return d - (1 << 32) if d >= 1 << 31 else d
+
+
+@dataclass
+class LinkStats:
+    """Counters of one link. `errors` by kind: crc, frame, garbage_bytes, nack_<reason>,
+    unmatched (an answer to no outstanding target), lost (no answer within the window), io."""
+    sent: int = 0
+    received: int = 0
+    errors: dict[str, int] = field(default_factory=dict)
+    last_heard_monotonic: float | None = None
+    latencies_us: deque = field(default_factory=lambda: deque(maxlen=100_000))
+
+    def error(self, kind: str, n: int = 1) -> None:
+        if n:
+            self.errors[kind] = self.errors.get(kind, 0) + n
+
+    def heard(self) -> None:
+        self.last_heard_monotonic = time.monotonic()
+
+    def silent_for_s(self) -> float:
+        """Seconds since the device was last heard (inf if never)."""
+        if self.last_heard_monotonic is None:
+            return math.inf
+        return time.monotonic() - self.last_heard_monotonic
+
+    def is_silent(self, timeout_s: float = 0.15) -> bool:
+        return self.silent_for_s() > timeout_s
+
+    def latency_percentiles_ms(self, qs=(50, 99)) -> dict[str, float | None]:
+        s = sorted(self.latencies_us)
+        out: dict[str, float | None] = {}
+        for q in qs:
+            out[f"p{q}"] = s[max(0, math.ceil(q / 100 * len(s)) - 1)] / 1000 if s else None
+        out["max"] = s[-1] / 1000 if s else None
+        return out
+
+    def as_dict(self) -> dict:
+        return {"sent": self.sent, "received": self.received, "errors": dict(self.errors),
+                "silent_for_s": self.silent_for_s(), "latency_ms": self.latency_percentiles_ms()}
+
+
+class Link(abc.ABC):
+    """A link to the exoskeleton's actuator.
+
+    Blocking calls (enable, disable, clear_faults, get_status, get_config, set_config, ping) wait
+    for the device's answer up to `timeout_s` and raise LinkError on NACK or silence. The loop's
+    calls never wait: send_target writes one frame and returns its sequence number; poll returns
+    the telemetry that has arrived.
+    """
+
+    timeout_s: float = 0.5
+
+    def __init__(self) -> None:
+        self.stats = LinkStats()
+        self._seq = 0
+
+    def next_seq(self) -> int:
+        self._seq = (self._seq + 1) & 0xFFFF
+        return self._seq
+
+    @abc.abstractmethod
+    def enable(self) -> Status: ...
+    @abc.abstractmethod
+    def disable(self) -> Status: ...
+    @abc.abstractmethod
+    def clear_faults(self) -> Status: ...
+    @abc.abstractmethod
+    def get_status(self) -> Status: ...
+    @abc.abstractmethod
+    def get_config(self) -> Config: ...
+    @abc.abstractmethod
+    def set_config(self, config: Config | None = None, **fields) -> Config: ...
+    @abc.abstractmethod
+    def ping(self) -> float:
+        """Round-trip time in seconds."""
+    @abc.abstractmethod
+    def send_target(self, angle_deg: float, velocity_dps: float = 0.0, t_emg_us: int | None = None,
+                    flags: int = 0) -> int: ...
+    @abc.abstractmethod
+    def poll(self) -> list[Telemetry]: ...
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @staticmethod
+    def _merge_config(current: Config, config: Config | None, fields: dict) -> Config:
+        from dataclasses import replace
+        if config is not None and fields:
+            raise TypeError("set_config takes a Config or keyword fields, not both")
+        bad = set(fields) - {"watchdog_ms", "min_angle_deg", "max_angle_deg", "max_rate_dps"}
+        if bad:
+            raise TypeError(f"unknown config field(s) {sorted(bad)}: use watchdog_ms, "
+                            "min_angle_deg, max_angle_deg, max_rate_dps")
+        return config if config is not None else replace(current, **fields)
