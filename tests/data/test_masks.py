@@ -77,3 +77,11 @@ def test_subject_mask_on_synthetic_has_structure(small_synth):
     # Gait modulates activity: most muscles' masks vary strongly over the cycle (weak channels
     # can sit near 1: noise and cross-talk reach the mean threshold, as in real recordings).
     assert ((m.max(axis=0) - m.min(axis=0)) > 0.3).sum() >= 5
+
+
+def test_cycles_shorter_than_bins_are_an_error():
+    from gaitcast.errors import DataError
+
+    act = np.ones((201, 1), bool)
+    with pytest.raises(DataError, match="shorter than 100 samples"):
+        principal_mask(act, np.arange(0, 201, 50))

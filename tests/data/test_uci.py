@@ -102,3 +102,12 @@ def test_real_shared_files(shared_data):
     assert 150 < total < 260  # README: ~330 s of walking, 6 to 40 strides per subject
     r10 = next(r for r in ds if r.subject == "10A")
     assert r10.meta["header_lines"] == 7 and r10.meta["digital_column"]
+
+
+def test_unseen_header_line_is_kept_not_fatal(tmp_path):
+    f = write_uci(tmp_path / "6Nmar.txt")
+    text = f.read_bytes().decode("latin-1").replace("\r\n\r\n", "\r\nDate: 12/07/2012\r\n\r\n", 1)
+    f.write_bytes(text.encode("latin-1"))
+    r = read_uci_file(f)
+    assert r.meta["extra_header_lines"] == ["Date: 12/07/2012"] and r.emg.shape == (12000, 4)
+    assert (r.subject, r.trial) == ("6N", "mar")

@@ -126,6 +126,14 @@ def principal_mask(activation, boundaries, bins: int = 100, valid=None) -> np.nd
         raise DataError("no complete gait cycle to build an activation mask from; "
                         "the recording needs at least two detected flexion peaks")
     # Cycles shorter than `bins` samples leave empty bins (NaN): average over the cycles that have them.
+    return _finite_mask(per)
+
+
+def _finite_mask(per: np.ndarray) -> np.ndarray:
+    empty = np.isnan(per).all(axis=0).any(axis=1)
+    if empty.any():
+        raise DataError(f"phase bin(s) {np.flatnonzero(empty)[:5].tolist()} hold no sample of any cycle: the "
+                        f"cycles are shorter than {per.shape[1]} samples; use fewer bins or the EMG timeline")
     return np.nanmean(per, axis=0)
 
 
@@ -179,4 +187,4 @@ def subject_mask(recordings, threshold: str = "mean", bins: int = 100, design=No
         lab = gait_labels(rec)
         act = detect_activation(rectified(rec, design), rec.emg_fs, threshold)
         parts.append(cycle_bins(act, lab.cycles, bins))
-    return np.nanmean(np.concatenate(parts), axis=0)
+    return _finite_mask(np.concatenate(parts))

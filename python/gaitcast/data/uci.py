@@ -68,9 +68,10 @@ def read_uci_file(path) -> Recording:
         raise DataError(f"{path}: not a UCI lower-limb file (expected 'File Name:' and 'Channel' header "
                         "lines, then a blank line, within the first 20 lines)")
     header = [ln.strip() for ln in lines[:blank]]
-    odd = [h for h in header if not _HEADER_RE.match(h)]
-    if odd:
-        raise DataError(f"{path}: unexpected header line {odd[0]!r}; is this a UCI DataLOG export?")
+    if not any(h.startswith("Channel") for h in header):
+        raise DataError(f"{path}: no 'Channel N:' header line; is this a UCI DataLOG export?")
+    # Header lines of other kinds (seen nowhere yet) are kept, not fatal: the column order is fixed.
+    extra_header = [h for h in header if not _HEADER_RE.match(h)]
     extrapolated = any("extrapolated from 50" in h for h in header)
     first_data_line = blank + 2  # 1-based line number of the first data row
     rows = lines[blank + 1:]
@@ -122,7 +123,7 @@ def read_uci_file(path) -> Recording:
     meta = {"source": str(path), "format": "uci", "units": "mV", "header_lines": blank,
             "digital_column": any(len(r.split("\t")) > 5 and r.split("\t")[5].strip() for r in rows[:5]),
             "goniometer_declared_50hz": extrapolated, "goniometer_overrun_rows": overrun,
-            "bad_rows": len(bad), **gon}
+            "bad_rows": len(bad), "extra_header_lines": extra_header, **gon}
     return Recording(data[:, :4].astype(np.float32), UCI_FS, angle, UCI_FS, UCI_CHANNELS, subject, trial,
                      None, meta)
 
