@@ -79,3 +79,12 @@ endmacro()
 
 # Every test process runs with ONNX Runtime telemetry off.
 set(GAITCAST_TEST_ENV "ORT_DISABLE_TELEMETRY=1" "GAITCAST_ORT_LIBRARY=${GAITCAST_ORT_LIBRARY}")
+
+# --- nlohmann/json (header-only; the runtime reads bundle manifests with it).
+find_package(nlohmann_json 3.10 QUIET)
+if(NOT TARGET nlohmann_json::nlohmann_json)
+  message(FATAL_ERROR
+    "gaitcast: nlohmann/json not found (needed to read bundle manifests).\n"
+    "  Install it with:  sudo apt-get install nlohmann-json3-dev\n"
+    "  or pass -Dnlohmann_json_DIR=<dir containing nlohmann_jsonConfig.cmake>.")
+endif()
