@@ -5,6 +5,7 @@ namespace py = pybind11;
 
 void bind_dsp(py::module_& m);
 void bind_ort(py::module_& m);
+void bind_runtime(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "gaitcast C++ core: streaming sEMG preprocessing, ONNX Runtime loader";
@@ -12,4 +13,6 @@ PYBIND11_MODULE(_core, m) {
   bind_dsp(dsp);
   auto ort = m.def_submodule("ort", "ONNX Runtime loaded at run time");
   bind_ort(ort);
+  auto runtime = m.def_submodule("runtime", "The real-time predictor over a model bundle");
+  bind_runtime(runtime);
 }

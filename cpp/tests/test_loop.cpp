@@ -1,0 +1,110 @@
+// The fixed-period loop and its sample queue.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <thread>
+
+#include "gaitcast/fixed_period_loop.hpp"
+#include "runtime_fixtures.hpp"
+
+using namespace gaitcast;
+using namespace gaitcast_test;
+using namespace std::chrono_literals;
+
+TEST(SampleQueue, FifoAcrossWrapAndCountsDrops) {
+  SampleQueue q(2, 5);
+  std::vector<float> a = {0, 1, 2, 3, 4, 5, 6, 7};  // 4 samples
+  EXPECT_EQ(q.push(a.data(), 4), 4u);
+  std::vector<float> out(10);
+  std::uint64_t first = 99;
+  EXPECT_EQ(q.pop(out.data(), 3, first), 3u);
+  EXPECT_EQ(first, 0u);
+  EXPECT_EQ(out[4], 4.0f);
+  EXPECT_EQ(q.push(a.data(), 4), 4u);  // wraps around the end of the buffer: 5 queued
+  EXPECT_EQ(q.push(a.data(), 2), 0u);  // full: dropped, their indices consumed
+  EXPECT_EQ(q.dropped(), 2u);
+  EXPECT_EQ(q.pop(out.data(), 10, first), 5u);
+  EXPECT_EQ(first, 3u);
+  EXPECT_EQ(out[0], 6.0f);  // sample 3 of the first block
+  EXPECT_EQ(out[2], 0.0f);  // then the second block
+  EXPECT_EQ(q.push(a.data(), 1), 1u);
+  EXPECT_EQ(q.pop(out.data(), 10, first), 1u);
+  EXPECT_EQ(first, 10u);  // 4 + 4 + 2 dropped: the runtime will see a gap
+}
+
+TEST(FixedPeriodLoop, RunsOnDeadlinesAndDeliversEveryPrediction) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  int C = 0;
+  const auto raw = read_recording(C);
+  auto rt = Runtime::open(kData + "/decoupled");
+  SampleQueue q(C, 2000);
+  std::vector<std::int64_t> seen;
+  LoopConfig cfg;
+  cfg.period = 5ms;
+  cfg.realtime_priority = 0;
+  cfg.lock_memory = false;
+  FixedPeriodLoop loop(*rt, q, [&](const Prediction& p) { seen.push_back(p.sample_index); }, cfg);
+  q.push(raw.data(), raw.size() / C);  // 1500 samples: 57 predictions
+  loop.run(4);
+  const auto st = loop.stats();
+  EXPECT_EQ(st.cycles, 4u);
+  EXPECT_EQ(st.samples, raw.size() / C);
+  ASSERT_EQ(seen.size(), 57u);
+  EXPECT_EQ(seen.front(), 99);
+  EXPECT_EQ(seen.back(), 99 + 56 * 25);
+  EXPECT_EQ(st.output.count(), 57u);
+  EXPECT_EQ(st.cycle.count(), 4u);
+  EXPECT_EQ(st.realtime_note, "not requested");
+}
+
+TEST(FixedPeriodLoop, CountsOverrunsAsMissedCyclesAndKeepsThePhase) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  int C = 0;
+  const auto raw = read_recording(C);
+  auto rt = Runtime::open(kData + "/direct");
+  SampleQueue q(C, 2000);
+  LoopConfig cfg;
+  cfg.period = 4ms;
+  cfg.realtime_priority = 0;
+  cfg.lock_memory = false;
+  int calls = 0;
+  // The sink stalls once for 3.5 periods: one overrun, the deadlines it covered are missed.
+  FixedPeriodLoop loop(*rt, q, [&](const Prediction&) { if (calls++ == 0) std::this_thread::sleep_for(14ms); }, cfg);
+  q.push(raw.data(), 200);  // one prediction (sample 99) in the first cycle
+  loop.run(3);
+  const auto st = loop.stats();
+  EXPECT_EQ(st.cycles, 3u);
+  EXPECT_EQ(st.overruns, 1u);
+  EXPECT_GE(st.missed_cycles, 3u);
+  EXPECT_LE(st.missed_cycles, 4u);
+}
+
+TEST(FixedPeriodLoop, ThreadStartStopAndGapFromDroppedSamples) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  int C = 0;
+  const auto raw = read_recording(C);
+  auto rt = Runtime::open(kData + "/decoupled");
+  SampleQueue q(C, 150);
+  std::atomic<int> n{0};
+  std::atomic<std::uint32_t> any_flags{0};
+  LoopConfig cfg;
+  cfg.period = 2ms;
+  cfg.realtime_priority = 0;
+  cfg.lock_memory = false;
+  FixedPeriodLoop loop(*rt, q, [&](const Prediction& p) { ++n; any_flags |= p.flags; }, cfg);
+  q.push(raw.data(), 300);  // 150 fit, 150 dropped: the next samples arrive after a gap
+  loop.start();
+  std::this_thread::sleep_for(10ms);
+  for (std::size_t pos = 300; pos < 1500; pos += 50) {
+    while (q.size() > 50) std::this_thread::sleep_for(1ms);
+    q.push(&raw[pos * C], 50);
+  }
+  std::this_thread::sleep_for(20ms);
+  loop.stop();
+  EXPECT_FALSE(loop.running());
+  EXPECT_EQ(q.dropped(), 150u);
+  EXPECT_GT(n.load(), 10);
+  EXPECT_TRUE(any_flags.load() & flags::kGap);
+  EXPECT_EQ(rt->quality().counts().missing_samples, 150u);
+}

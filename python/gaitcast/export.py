@@ -1,0 +1,193 @@
+"""Export a trained run to a bundle: timing.onnx + model.onnx + manifest.json (docs/bundle.md).
+
+`write_bundle` is the one place a manifest is written (the export command and the test fixtures use
+it); `export_onnx` traces a torch module to one self-contained, checker-clean ONNX file (opset 17);
+`export_run` does both for a run trained by gaitcast.training and checks ONNX Runtime against torch
+on random and real windows (<= 1e-4).
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import gaitcast
+from gaitcast.errors import BundleError, ConfigError
+
+OPSET = 17
+SCHEMA_VERSION = 1
+PARITY_TOL = 1e-4
+
+DEFAULT_SAFETY = {
+    # Knee flexion range of a knee exoskeleton and a rate the actuator can follow; bundles carry
+    # them as data (override with `gaitcast export --min-angle/--max-angle/--max-rate`).
+    "min_angle_deg": -5.0, "max_angle_deg": 120.0, "max_rate_deg_s": 800.0, "hold_angle_deg": 0.0,
+}
+DEFAULT_QUALITY = {
+    # flat: a channel whose raw value does not change for 25 ms (a lost electrode / stuck ADC);
+    # saturation: off unless the amplifier's range is given (`--saturation`), in raw units.
+    "flat_s": 0.025, "flat_eps": 0.0, "saturation_abs": None, "gap_tolerance_samples": 0.5,
+}
+
+
+def sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _model_entry(name: str, data: bytes, outputs) -> dict:
+    return {"file": name, "sha256": sha256_bytes(data), "size_bytes": len(data), "input": "window",
+            "outputs": list(outputs)}
+
+
+def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, horizon: int, design,
+                 mean, std, model_onnx: bytes, decoupled: bool, activation_filter: bool,
+                 timing_onnx: bytes | None = None, mask=None, safety: dict | None = None,
+                 quality: dict | None = None, provenance: dict | None = None,
+                 overwrite: bool = False) -> Path:
+    """Write a bundle folder atomically (a temporary folder renamed into place: never half-written)."""
+    out = Path(out)
+    channels = [str(c) for c in channels]
+    C = len(channels)
+    if C < 1:
+        raise ConfigError("bundle needs at least one channel name")
+    mean, std = np.asarray(mean, float).ravel(), np.asarray(std, float).ravel()
+    if mean.shape != (C,) or std.shape != (C,):
+        raise ConfigError(f"calibration mean/std must have {C} values (one per channel), got {mean.shape}/{std.shape}")
+    if activation_filter and (mask is None or timing_onnx is None):
+        raise ConfigError("the activation filter needs the principal mask and the timing predictor")
+    if mask is not None:
+        mask = np.asarray(mask, float)
+        if mask.ndim != 2 or mask.shape[1] != C:
+            raise ConfigError(f"activation mask must be (bins, {C}), got {mask.shape}")
+    design_d = design.to_dict() if hasattr(design, "to_dict") else dict(design)
+    model_outputs = ["pattern", "amplitude"] if decoupled else ["angle"]
+    manifest = {
+        "format": "gaitcast-bundle",
+        "schema_version": SCHEMA_VERSION,
+        "channels": channels,
+        "fs_hz": float(fs),
+        "window": {"length": int(window_length), "stride": int(stride), "horizon": int(horizon),
+                   "window_s": window_length / fs, "stride_s": stride / fs, "horizon_s": horizon / fs,
+                   "layout": "(1, C, L) float32, channels first; window ending at sample e covers [e-L+1, e]"},
+        "filter": design_d,
+        "calibration": {"mean": mean.tolist(), "std": std.tolist()},
+        "activation_mask": ({"bins": int(mask.shape[0]), "values": mask.tolist()} if mask is not None else None),
+        "variant": {"decoupled": bool(decoupled), "activation_filter": bool(activation_filter)},
+        "models": {
+            "timing": _model_entry("timing.onnx", timing_onnx, ["phase"]) if timing_onnx is not None else None,
+            "model": _model_entry("model.onnx", model_onnx, model_outputs),
+        },
+        "output": {
+            "quantity": "knee flexion angle (flexion positive)", "units": "deg",
+            "horizon_s": horizon / fs,
+            "formula": "angle = mu * pattern + sigma" if decoupled else "angle",
+            "angle_scale": 1.0, "angle_offset": 0.0,
+            "timing": "phase = [phase_start, phase_end] in [0, 1) of the window's first and last sample",
+        },
+        "safety": {**DEFAULT_SAFETY, **(safety or {})},
+        "quality": {**DEFAULT_QUALITY, **(quality or {})},
+        "provenance": {"gaitcast_version": gaitcast.__version__, **(provenance or {})},
+    }
+    if out.exists():
+        if not overwrite:
+            raise ConfigError(f"{out} exists; pass --force (overwrite=True) to replace it")
+        if not (out / "manifest.json").is_file():
+            raise ConfigError(f"{out} exists and is not a bundle; refusing to replace it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a bundle is an ordinary folder
+    try:
+        (tmp / "model.onnx").write_bytes(model_onnx)
+        if timing_onnx is not None:
+            (tmp / "timing.onnx").write_bytes(timing_onnx)
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def read_manifest(bundle) -> dict:
+    """The manifest of a bundle after the runtime's own checks (schema, fields, sizes, hashes)."""
+    from gaitcast import _core
+
+    bundle = Path(bundle)
+    _core.runtime.check_bundle(str(bundle))
+    return json.loads((bundle / "manifest.json").read_text())
+
+
+class PhaseFromCircle:
+    """Wraps a timing predictor that outputs (B, 4) = [cos, sin] of the start and end phase into one
+    that outputs (B, 2) phases in [0, 1) (atan2 inside the traced graph)."""
+
+    def __new__(cls, net):
+        import torch
+
+        class _Wrap(torch.nn.Module):
+            def __init__(self, inner):
+                super().__init__()
+                self.inner = inner
+
+            def forward(self, window):
+                z = self.inner(window)
+                if isinstance(z, dict):
+                    z = z["phase"] if "phase" in z else next(iter(z.values()))
+                ang = torch.atan2(z[:, 1::2], z[:, 0::2])  # (B, 2): start, end
+                return torch.remainder(ang / (2 * math.pi), 1.0)
+
+        return _Wrap(net)
+
+
+def export_onnx(module, channels: int, length: int, output_names) -> bytes:
+    """Trace `module` (eval mode) for a (1, C, L) float32 `window` to ONNX bytes: opset 17, weights
+    inside the file, fixed shapes, onnx.checker clean."""
+    import warnings
+
+    import onnx
+    import torch
+
+    module = module.eval()
+    x = torch.zeros(1, channels, length)
+    buf = io.BytesIO()
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(module, (x,), buf, dynamo=False, opset_version=OPSET, input_names=["window"],
+                          output_names=list(output_names), do_constant_folding=True)
+    data = buf.getvalue()
+    model = onnx.load_from_string(data)
+    onnx.checker.check_model(model, full_check=True)
+    if any(t.data_location == onnx.TensorProto.EXTERNAL for t in model.graph.initializer):
+        raise BundleError("exported model refers to external data; bundles hold self-contained files")
+    return data
+
+
+def onnx_vs_torch(module, onnx_bytes: bytes, windows: np.ndarray) -> float:
+    """Largest |ONNX Runtime (Python) - torch| over all outputs for windows (N, C, L)."""
+    import onnxruntime as ort
+    import torch
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    sess = ort.InferenceSession(onnx_bytes, so, providers=["CPUExecutionProvider"])
+    worst = 0.0
+    module = module.eval()
+    with torch.no_grad():
+        for w in np.asarray(windows, np.float32):
+            ref = module(torch.from_numpy(w[None]))
+            ref = ref if isinstance(ref, (tuple, list)) else (ref,)
+            got = sess.run(None, {"window": w[None]})
+            for r, g in zip(ref, got):
+                worst = max(worst, float(np.max(np.abs(r.numpy() - g))))
+    return worst

@@ -1,0 +1,180 @@
+"""Offline prediction over a whole recording with the runtime's exact semantics, for the `onnx` and
+`torch` engines of `gaitcast predict` (the `cpp` engine is gaitcast.Runtime itself).
+
+Same windows (ending at L-1, L-1+S, ...), the same preprocessing chain (gaitcast.dsp), the training
+side's mask slice and activation filter (gaitcast.data.masks), the same bad-sample hold policy and
+the same safety rules as cpp/src/{sample_quality,safety,runtime}.cpp, so the three engines can be
+compared prediction by prediction.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from gaitcast.errors import DataError
+
+FIELDS = ("sample_index", "angle_deg", "pattern", "mu", "sigma", "phase_start", "phase_end", "flags")
+
+
+def _flags():
+    from gaitcast.runtime import FLAGS
+
+    return FLAGS
+
+
+def window_ends(n: int, L: int, S: int) -> np.ndarray:
+    return np.arange(L - 1, n, S, dtype=np.int64)
+
+
+def bad_samples(raw: np.ndarray, quality: dict, fs: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Per sample: bad (n,) and, per kind, (n,) bool — as cpp/src/sample_quality.cpp scans them."""
+    raw = np.asarray(raw, np.float32)
+    n, C = raw.shape
+    nonfinite = ~np.isfinite(raw)
+    sat_level = quality.get("saturation_abs") or 0.0
+    saturated = (np.abs(raw) >= sat_level) & ~nonfinite if sat_level > 0 else np.zeros_like(nonfinite)
+    flat = np.zeros_like(nonfinite)
+    flat_n = int(round((quality.get("flat_s") or 0.0) * fs))
+    eps = float(quality.get("flat_eps") or 0.0)
+    if flat_n > 0 and n > 1:
+        # Compared with the channel's last finite value (0 before any), a non-finite sample ends a run.
+        xf = np.where(nonfinite, np.nan, raw).astype(np.float64)
+        for c in range(C):
+            col = xf[:, c]
+            idx = np.where(np.isfinite(col), np.arange(n), -1)
+            np.maximum.accumulate(idx, out=idx)
+            filled = np.where(idx >= 0, col[np.maximum(idx, 0)], 0.0)
+            same = np.zeros(n, bool)
+            same[1:] = (np.abs(col[1:] - filled[:-1]) <= eps) & ~nonfinite[1:, c]
+            brk = np.where(~same, np.arange(n), 0)
+            np.maximum.accumulate(brk, out=brk)
+            run = np.arange(n) - brk  # consecutive `same` samples ending at i
+            flat[:, c] = same & (run + 1 >= flat_n)
+    kinds = {"NONFINITE_INPUT": nonfinite.any(1), "SATURATED": saturated.any(1), "FLAT": flat.any(1)}
+    bad = kinds["NONFINITE_INPUT"] | kinds["SATURATED"] | kinds["FLAT"]
+    return bad, kinds
+
+
+def apply_safety(raw_angle: np.ndarray, hold: np.ndarray, safety: dict, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(angle, flags) per prediction: cpp/src/safety.cpp in Python."""
+    F = _flags()
+    lo, hi = float(safety["min_angle_deg"]), float(safety["max_angle_deg"])
+    rate = float(safety["max_rate_deg_s"])
+    step = rate * dt if rate > 0 else 0.0
+    last = min(max(float(safety.get("hold_angle_deg", 0.0)), lo), hi)
+    have = False
+    out = np.zeros(len(raw_angle), np.float32)
+    fl = np.zeros(len(raw_angle), np.uint32)
+    for i, a in enumerate(np.asarray(raw_angle, np.float64)):
+        f = 0
+        if not np.isfinite(a):
+            f |= F["NONFINITE_OUTPUT"] | F["HELD"]
+            a = last
+        elif hold[i]:
+            f |= F["HELD"]
+            a = last
+        else:
+            if a < lo or a > hi:
+                a = min(max(a, lo), hi)
+                f |= F["CLAMPED"]
+            if step > 0 and have:
+                if a > last + step:
+                    a, f = last + step, f | F["RATE_LIMITED"]
+                elif a < last - step:
+                    a, f = last - step, f | F["RATE_LIMITED"]
+            last, have = a, True
+        out[i], fl[i] = a, f
+    return out, fl
+
+
+def offline_predict(manifest: dict, raw: np.ndarray, run_timing, run_model, batch: int = 256) -> dict:
+    """Predictions for a whole recording (n, C) raw float32.
+
+    run_timing(windows (B, C, L) float32) -> (B, 2) phases; run_model(inputs (B, C, L)) -> dict with
+    'pattern' (B,) and 'amplitude' (B, 2), or 'angle' (B,). Returns a dict of arrays (FIELDS + raw_angle_deg).
+    """
+    from gaitcast import dsp
+    from gaitcast.data.masks import activation_filter, mask_slice
+
+    raw = np.ascontiguousarray(raw, np.float32)
+    C = len(manifest["channels"])
+    if raw.ndim != 2 or raw.shape[1] != C:
+        raise DataError(f"recording has shape {raw.shape}; the bundle expects (n, {C}) channels {manifest['channels']}")
+    fs = float(manifest["fs_hz"])
+    L, S = manifest["window"]["length"], manifest["window"]["stride"]
+    design = dsp.ChainDesign.from_dict(manifest["filter"])
+    cal = manifest["calibration"]
+    x = dsp.preprocess(raw, design, np.asarray(cal["mean"]), np.asarray(cal["std"]))  # (n, C) float32
+    ends = window_ends(len(raw), L, S)
+    decoupled = manifest["variant"]["decoupled"]
+    use_filter = manifest["variant"]["activation_filter"]
+    has_timing = manifest["models"].get("timing") is not None
+    mask = np.asarray(manifest["activation_mask"]["values"]) if use_filter else None
+    N = len(ends)
+    res = {k: np.full(N, np.nan, np.float32) for k in ("pattern", "mu", "sigma", "phase_start", "phase_end", "raw_angle_deg")}
+    for b0 in range(0, N, batch):
+        e = ends[b0:b0 + batch]
+        win = np.stack([x[i - L + 1:i + 1].T for i in e]).astype(np.float32)  # (B, C, L)
+        if has_timing:
+            ph = np.asarray(run_timing(win), np.float32).reshape(len(e), 2)
+            res["phase_start"][b0:b0 + len(e)], res["phase_end"][b0:b0 + len(e)] = ph[:, 0], ph[:, 1]
+        if use_filter:
+            inp = np.stack([activation_filter(w, mask_slice(mask, float(p[0]), float(p[1]), L).T)
+                            for w, p in zip(win, ph)])
+        else:
+            inp = win
+        out = run_model(inp)
+        sl = slice(b0, b0 + len(e))
+        if decoupled:
+            g = np.asarray(out["pattern"], np.float32).reshape(-1)
+            amp = np.asarray(out["amplitude"], np.float32).reshape(-1, 2)
+            res["pattern"][sl], res["mu"][sl], res["sigma"][sl] = g, amp[:, 0], amp[:, 1]
+            angle = amp[:, 0].astype(np.float64) * g + amp[:, 1]
+        else:
+            angle = np.asarray(out["angle"], np.float64).reshape(-1)
+        o = manifest.get("output", {})
+        res["raw_angle_deg"][sl] = (o.get("angle_scale", 1.0) * angle + o.get("angle_offset", 0.0)).astype(np.float32)
+    # Hold policy: trusted only when the whole window is clean (no bad sample in [e-L+1, e]).
+    F = _flags()
+    bad, kinds = bad_samples(raw, manifest.get("quality") or {}, fs)
+    last_bad = np.where(bad, np.arange(len(raw)), -1)
+    np.maximum.accumulate(last_bad, out=last_bad)
+    hold = (ends - last_bad[ends]) < L
+    in_flags = np.zeros(N, np.uint32)
+    prev = np.concatenate([[-1], ends[:-1]])
+    for name, k in kinds.items():
+        cs = np.concatenate([[0], np.cumsum(k)])
+        in_flags |= np.where(cs[ends + 1] - cs[prev + 1] > 0, F[name], 0).astype(np.uint32)
+    angle, sf = apply_safety(res["raw_angle_deg"], hold, manifest["safety"], S / fs)
+    res.update(sample_index=ends, angle_deg=angle, flags=sf | in_flags)
+    return res
+
+
+def onnx_functions(bundle):
+    """run_timing / run_model over the bundle's ONNX files with onnxruntime (Python), one thread."""
+    import gaitcast  # noqa: F401  (telemetry off before onnxruntime loads)
+    import onnxruntime as ort
+    from pathlib import Path
+
+    bundle = Path(bundle)
+    import json
+
+    man = json.loads((bundle / "manifest.json").read_text())
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    so.inter_op_num_threads = 1
+
+    def session(entry):
+        return ort.InferenceSession(str(bundle / entry["file"]), so, providers=["CPUExecutionProvider"])
+
+    t = session(man["models"]["timing"]) if man["models"].get("timing") else None
+    m = session(man["models"]["model"])
+    names = man["models"]["model"]["outputs"]
+
+    def run_timing(win):
+        return np.concatenate([t.run(None, {"window": w[None]})[0] for w in win])
+
+    def run_model(inp):
+        outs = [m.run(None, {"window": w[None]}) for w in inp]
+        return {n: np.concatenate([o[i] for o in outs]) for i, n in enumerate(names)}
+
+    return run_timing, run_model
