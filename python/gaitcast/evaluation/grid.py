@@ -64,9 +64,17 @@ class GridSpec:
             raise ConfigError(f"target trials and seeds must be integers ({exc})") from exc
         if any(k < 0 for k in self.target_trials):
             raise ConfigError(f"target trials must be >= 0, got {self.target_trials}")
+        if self.gap_s is not None and self.gap_s < self.window_s:
+            raise ConfigError(f"gap {self.gap_s} s is shorter than one window ({self.window_s} s): a test "
+                              f"window would overlap training samples; use --gap {self.window_s} or more")
+        if not 0 < self.calib_fraction < 1:
+            raise ConfigError(f"calib_fraction must be between 0 and 1 (e.g. 0.3), got {self.calib_fraction}")
         if self.epochs is not None and int(self.epochs) < 1:
             raise ConfigError(f"epochs must be >= 1, got {self.epochs}")
+        from gaitcast.evaluation.models import resolve
+
         for m in self.models:
+            resolve(m)  # an unknown model fails now, not in every unit
             for v in self.variants:
                 normalise_variant(m, v)
         return self

@@ -11,6 +11,8 @@ pulling them towards the training weights, its strength chosen on the calibratio
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from gaitcast import dsp
@@ -113,7 +115,10 @@ def fit_ridge(task):
     spec = spec_of(task.config)
     r0 = task.train[0]
     L, _, _ = spec.samples(r0.emg_fs)
-    prep = _Prep(task.train, dsp.design_chain(r0.emg_fs, band=(20.0, min(450.0, 0.45 * r0.emg_fs))))
+    with warnings.catch_warnings():  # the 0.45 fs clamp of the upper band edge is expected here
+        warnings.simplefilter("ignore", UserWarning)
+        design = dsp.design_chain(r0.emg_fs, band=(20.0, min(450.0, 0.45 * r0.emg_fs)))
+    prep = _Prep(task.train, design)
     Ft, yt, Fv, yv = _windows_of(task.train, spec, prep, L)
     f_mean, f_std = Ft.mean(axis=0), Ft.std(axis=0) + 1e-9
     add1 = lambda F: np.hstack([(F - f_mean) / f_std, np.ones((F.shape[0], 1))])  # noqa: E731
