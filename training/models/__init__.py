@@ -1,0 +1,62 @@
+"""The networks: one per file. `build_model(name, channels, length, variant)` is the registry.
+
+Names: "proposed" (GaitModel with the A/B/C switches of `variant`), "stcnn" (the paper's baseline),
+"lstm", "tcn", "transformer", "timesnet", "adabn" (stcnn + batch-norm re-estimation at step 3).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gaitcast.errors import ConfigError
+
+MODELS = ("proposed", "stcnn", "lstm", "tcn", "transformer", "timesnet", "adabn")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Switches of the proposed model: A decoupling, B activation prediction, C activation filter."""
+
+    A: bool = True
+    B: bool = True
+    C: bool = True
+
+    @classmethod
+    def parse(cls, text) -> "Variant":
+        """'A,B,C', 'A,C', 'ABC', 'none' / '' (all off)."""
+        if isinstance(text, Variant):
+            return text
+        s = str(text).upper().replace(",", "").replace(" ", "").replace("+", "")
+        if s in ("", "NONE", "-"):
+            return cls(False, False, False)
+        bad = set(s) - set("ABC")
+        if bad:
+            raise ConfigError(f"variant {text!r}: unknown switch(es) {sorted(bad)}; use letters A, B, C "
+                              "(e.g. 'A,B,C' or 'A,C'), or 'none'")
+        return cls("A" in s, "B" in s, "C" in s)
+
+    def __str__(self) -> str:
+        return ",".join(k for k in "ABC" if getattr(self, k)) or "none"
+
+
+def build_model(name: str, channels: int, length: int, variant="A,B,C"):
+    name = str(name).lower()
+    if name == "proposed":
+        from gaitcast.training.models.proposed import GaitModel
+
+        v = Variant.parse(variant)
+        return GaitModel(channels, length, decouple=v.A, predict_activation=v.B, activation_filter=v.C)
+    if name == "stcnn":
+        from gaitcast.training.models.stcnn import SpatioTemporalCNN as M
+    elif name == "adabn":
+        from gaitcast.training.models.adabn import AdaBNBaseline as M
+    elif name == "lstm":
+        from gaitcast.training.models.lstm import LSTMBaseline as M
+    elif name == "tcn":
+        from gaitcast.training.models.tcn import TCNBaseline as M
+    elif name == "transformer":
+        from gaitcast.training.models.transformer import TransformerBaseline as M
+    elif name == "timesnet":
+        from gaitcast.training.models.timesnet import TimesNetBaseline as M
+    else:
+        raise ConfigError(f"unknown model {name!r}; choose one of {', '.join(MODELS)}")
+    return M(channels, length)

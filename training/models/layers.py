@@ -1,0 +1,216 @@
+"""Fast building blocks of the Table I encoder/decoder, written as matrix products on CPU.
+
+Why: a straightforward nn.Conv2d/MaxPool2d stack spends most of its time in max_pool2d_with_indices
+and in 1-input-channel convolutions. Here every temporal conv + non-overlapping max-pool pair is one
+*polyphase* matrix product: for each pooled output j, the P pre-pool positions 5j..5j+P-1 of all
+filters are computed from the window of P+K-1 input samples in a single GEMM row, then reduced with
+`amax` (a cheap contiguous reduction). Tensors are channels-last (N, T, F) so BN is over the last
+dimension and every reshape is free. Upsample-by-S + transposed conv (the decoder) is one transposed
+conv with stride S and a box-summed kernel, again one GEMM plus an overlap-add.
+
+Each layer keeps its weights in the layout of the equivalent torch layer (Conv1d/ConvTranspose1d), so
+`plain.py`'s nn.Conv2d reference can be copied in and compared output for output.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+
+class SpatialConv(nn.Module):
+    """Channel mixing across electrodes: (B, C, L) -> (B, C', L), one (C', C) matrix product."""
+
+    def __init__(self, in_channels: int, out_channels: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(out_channels, in_channels))
+        self.bias = nn.Parameter(torch.empty(out_channels))
+        bound = 1.0 / math.sqrt(in_channels)  # nn.Conv2d's default init for fan_in = in_channels
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x):  # (B, C, L) -> (B, C', L)
+        return torch.matmul(self.weight, x) + self.bias[:, None]
+
+
+# Rows of the pre-pool tensor handled per step: keeps each (rows, P*F_out) block inside the L2 cache,
+# so the big pre-pool tensor is never written to memory (forward or backward).
+_CHUNK_FLOATS = 1 << 18
+
+
+def _overlap_add(blocks, P: int, T: int):
+    """(n, J, Fi, M) per-window gradients -> (n, T, Fi): window j tap m adds to sample j*P + m."""
+    n, J, Fi, M = blocks.shape
+    Q = -(-M // P)
+    b = F.pad(blocks, (0, Q * P - M)).view(n, J, Fi, Q, P).permute(0, 1, 3, 4, 2)  # (n, J, Q, P, Fi)
+    out = blocks.new_zeros(n, (J + Q - 1) * P, Fi)
+    v = out.view(n, J + Q - 1, P, Fi)
+    for q in range(Q):
+        v[:, q:q + J] += b[:, :, q]
+    if out.shape[1] >= T:
+        return out[:, :T]
+    return F.pad(out, (0, 0, 0, T - out.shape[1]))
+
+
+def _phase_max(z):
+    """(rows, P, F) -> (rows, F) max over P: chained elementwise maximum (much faster here than
+    max/amax over a middle dimension)."""
+    v = torch.maximum(z[:, 0], z[:, 1])
+    for r in range(2, z.shape[1]):
+        torch.maximum(v, z[:, r], out=v)
+    return v
+
+
+def _phase_max_grad(z, v, g):
+    """Gradient of v = max_r z[:, r] given dL/dv = g: g where z[:, r] == v, else 0. Float arithmetic
+    only (1 - sign(v - z)) because this torch build's comparison ops are ~10x slower than float ops."""
+    out = torch.empty_like(z)
+    for r in range(z.shape[1]):
+        d = out[:, r]
+        torch.sub(v, z[:, r], out=d)
+        torch.sign(d, out=d)
+        d.sub_(1).neg_().mul_(g)
+    return out
+
+
+class _ConvPoolFn(torch.autograd.Function):
+    """Fused polyphase conv + max-pool, chunked over rows so that the pre-pool tensor (P times the
+    output) only ever exists one cache-sized chunk at a time; backward recomputes it per chunk."""
+
+    @staticmethod
+    def forward(ctx, x, w, bias, P: int, M: int, J: int):
+        N, T, Fi = x.shape
+        Fo = bias.shape[0]
+        out = x.new_empty(N, J, Fo)
+        step = max(1, _CHUNK_FLOATS // (J * P * Fo))
+        for n0 in range(0, N, step):
+            n1 = min(N, n0 + step)
+            win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape((n1 - n0) * J, Fi * M)
+            out[n0:n1] = _phase_max((win @ w).view(-1, P, Fo)).view(n1 - n0, J, Fo)
+        ctx.save_for_backward(x, w, out)
+        ctx.P, ctx.M, ctx.J = P, M, J
+        return out + bias
+
+    @staticmethod
+    def backward(ctx, g):
+        x, w, vmax = ctx.saved_tensors
+        P, M, J = ctx.P, ctx.M, ctx.J
+        N, T, Fi = x.shape
+        Fo = g.shape[-1]
+        g = g.contiguous()
+        need_x = ctx.needs_input_grad[0]
+        dw = torch.zeros_like(w)
+        dx = torch.empty_like(x) if need_x else None
+        wt = w.T
+        step = max(1, _CHUNK_FLOATS // (J * P * Fo))
+        for n0 in range(0, N, step):
+            n1 = min(N, n0 + step)
+            n = n1 - n0
+            win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape(n * J, Fi * M)
+            gz = _phase_max_grad((win @ w).view(-1, P, Fo), vmax[n0:n1].view(-1, Fo),
+                                 g[n0:n1].view(-1, Fo)).view(n * J, P * Fo)
+            dw.addmm_(win.T, gz)
+            if need_x:
+                dx[n0:n1] = _overlap_add((gz @ wt).view(n, J, Fi, M), P, T)
+        return dx, dw, g.sum(dim=(0, 1)), None, None, None
+
+
+class ConvPool(nn.Module):
+    """Temporal conv (kernel K, no padding) followed by max-pool (kernel = stride = P), channels-last.
+
+    (N, T, F_in) -> (N, floor((T - K + 1) / P), F_out). Weight layout = nn.Conv1d: (F_out, F_in, K).
+    """
+
+    def __init__(self, in_features: int, out_features: int, kernel: int, pool: int):
+        super().__init__()
+        self.kernel, self.pool = kernel, pool
+        self.weight = nn.Parameter(torch.empty(out_features, in_features, kernel))
+        self.bias = nn.Parameter(torch.empty(out_features))
+        bound = 1.0 / math.sqrt(in_features * kernel)
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def out_length(self, T: int) -> int:
+        return (T - self.kernel + 1) // self.pool
+
+    def polyphase_weight(self):
+        """(F_in * M, P * F_out), M = P + K - 1: [(i, m), (r, o)] = w[o, i, m - r] (0 outside the kernel)."""
+        P, K = self.pool, self.kernel
+        phases = torch.stack([F.pad(self.weight, (r, P - 1 - r)) for r in range(P)])  # (P, O, I, M)
+        return phases.permute(2, 3, 0, 1).reshape(self.weight.shape[1] * (P + K - 1), -1)
+
+    def forward(self, x):  # (N, T, F_in) -> (N, J, F_out)
+        N, T, Fi = x.shape
+        P, M = self.pool, self.pool + self.kernel - 1
+        J = self.out_length(T)
+        if torch.jit.is_tracing() or torch.onnx.is_in_onnx_export():
+            # export path: plain ops (ONNX has no custom autograd functions)
+            win = x[:, : (J - 1) * P + M].unfold(1, M, P).reshape(N * J, Fi * M)
+            z = (win @ self.polyphase_weight()).view(N * J, P, -1)        # (N*J, P, F_out)
+            return (z.amax(dim=1) + self.bias).view(N, J, -1)
+        return _ConvPoolFn.apply(x.contiguous(), self.polyphase_weight(), self.bias, P, M, J)
+
+
+class _BlockOverlapAdd(torch.autograd.Function):
+    """(N, J, Q, S, F) -> (N, J + Q - 1, S, F): block q of row j adds onto output block j + q.
+    Written as a Function because autograd of the sliced in-place sum allocates a zero tensor per q."""
+
+    @staticmethod
+    def forward(ctx, y):
+        N, J, Q, S, Fo = y.shape
+        out = y.new_zeros(N, J + Q - 1, S, Fo)
+        for q in range(Q):
+            out[:, q:q + J] += y[:, :, q]
+        ctx.Q, ctx.J = Q, J
+        return out
+
+    @staticmethod
+    def backward(ctx, g):
+        return torch.stack([g[:, q:q + ctx.J] for q in range(ctx.Q)], dim=2)
+
+
+class UpConvTranspose(nn.Module):
+    """Nearest upsampling by S, then transposed conv (kernel K), channels-last.
+
+    (N, J, F_in) -> (N, J*S + K - 1, F_out). Weight layout = nn.ConvTranspose1d: (F_in, F_out, K).
+    Equivalent single op: transposed conv with stride S and the kernel box-summed over S taps.
+    """
+
+    def __init__(self, in_features: int, out_features: int, kernel: int, scale: int):
+        super().__init__()
+        self.kernel, self.scale = kernel, scale
+        self.weight = nn.Parameter(torch.empty(in_features, out_features, kernel))
+        self.bias = nn.Parameter(torch.empty(out_features))
+        bound = 1.0 / math.sqrt(out_features * kernel)  # nn.ConvTranspose1d's fan_in convention
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, z):  # (N, J, F_in) -> (N, J*S + K - 1, F_out)
+        N, J, Fi = z.shape
+        S, K = self.scale, self.kernel
+        M = S + K - 1
+        box = sum(F.pad(self.weight, (r, S - 1 - r)) for r in range(S))   # (F_in, F_out, M)
+        Q = -(-M // S)                                                      # blocks of S per tap run
+        w = F.pad(box, (0, Q * S - M)).permute(0, 2, 1).reshape(Fi, -1)     # (F_in, Q*S*F_out)
+        y = (z.reshape(N * J, Fi) @ w).view(N, J, Q, S, -1)
+        out = _BlockOverlapAdd.apply(y).reshape(N, (J + Q - 1) * S, -1)[:, : J * S + K - 1]
+        return out + self.bias
+
+
+class ChannelsLastBN(nn.BatchNorm1d):
+    """BatchNorm over the last dimension of an (..., F) tensor (statistics over everything else)."""
+
+    def forward(self, x):
+        return super().forward(x.reshape(-1, x.shape[-1])).view(x.shape)
+
+
+def mlp(in_features: int, hidden: tuple[int, ...], out_features: int, slope: float = 0.2) -> nn.Sequential:
+    """Fully connected head: in -> hidden... -> out, LeakyReLU between layers (Table I heads)."""
+    layers, f = [], in_features
+    for h in hidden:
+        layers += [nn.Linear(f, h), nn.LeakyReLU(slope)]
+        f = h
+    layers.append(nn.Linear(f, out_features))
+    return nn.Sequential(*layers)
