@@ -63,3 +63,19 @@ def test_knee_angle_is_predictable_from_emg_envelopes(small_synth):
     a, b = small_synth.select(subjects=["S02"]).recordings
     r2, rmse = ridge_r2(a, b)
     assert r2 > 0.8 and rmse < 8.0
+
+
+def test_standing_pauses_get_no_cycles_and_no_windows():
+    from gaitcast.data import WindowSpec, window_starts
+
+    r = generate(subjects=1, speeds=(3.0,), trials=1, duration_s=40, seed=0, pauses=2,
+                 channels=("RF", "BF"))[0]
+    lab = gait_labels(r)
+    pauses = r.meta["standing_pauses_s"]
+    assert len(pauses) == 2 and lab.n_cycles >= 15
+    s = window_starts(r.emg.shape[0], r.emg_fs, WindowSpec(), lab.valid)
+    for a, b in pauses:
+        i0, i1 = int((a + r.meta["emd_s"]) * r.emg_fs), int((b + r.meta["emd_s"]) * r.emg_fs)
+        assert not lab.valid[i0 + 600:i1 - 600].any()  # no cycle invented while standing
+        assert not np.any((s + 1200 - 1 + 60 > i0 + 600) & (s + 1200 - 1 + 60 < i1 - 600))
+        assert np.ptp(lab.angle[i0 + 600:i1 - 600]) < 3.0   # the knee is still

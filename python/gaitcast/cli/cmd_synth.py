@@ -27,6 +27,7 @@ def register(sub) -> None:
     p.add_argument("--emg-fs", type=float, default=1200.0, metavar="HZ")
     p.add_argument("--angle-fs", type=float, default=60.0, metavar="HZ")
     p.add_argument("--mains", type=float, default=50.0, metavar="HZ", help="mains frequency (0: none)")
+    p.add_argument("--pauses", type=int, default=0, help="standing pauses (2-5 s) per trial")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_run)
 
@@ -40,7 +41,7 @@ def _run(args) -> int:
     t0 = time.perf_counter()
     ds = generate(subjects=args.subjects, speeds=args.speeds, trials=args.trials, duration_s=args.duration,
                   channels=args.channels, emg_fs=args.emg_fs, angle_fs=args.angle_fs, seed=args.seed,
-                  mains_hz=args.mains)
+                  mains_hz=args.mains, pauses=args.pauses)
     save_dataset(ds, args.out)
     dt = time.perf_counter() - t0
     total = sum(r.duration_s for r in ds)

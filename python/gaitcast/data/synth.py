@@ -133,7 +133,7 @@ def _carrier_fir(ref: dict, fs: float, taps: int = 129) -> np.ndarray:
 def generate_recording(params: SubjectParams, speed_kmh: float, trial: int, duration_s: float,
                        channels=DEFAULT_CHANNELS, emg_fs: float = 1200.0, angle_fs: float = 60.0,
                        seed: int = 0, mains_hz: float = 50.0, subject_index: int = 0,
-                       speed_index: int = 0, emd_s: float | None = None) -> Recording:
+                       speed_index: int = 0, emd_s: float | None = None, pauses: int = 0) -> Recording:
     from scipy import signal
 
     ref, knee_t, env_t = _tables()
@@ -154,11 +154,23 @@ def generate_recording(params: SubjectParams, speed_kmh: float, trial: int, dura
     tk = t0 + np.concatenate([[0.0], np.cumsum(Tk)])
     kk = np.arange(tk.size, dtype=float)
     mid = kk[:-1] + 0.5
+    # Standing pauses: psi stops at mid-stance (knee near extension) for 2-5 s, muscles go quiet.
+    knots_t, knots_psi, quiet = tk.copy(), kk.copy(), []
+    if pauses:
+        cand = np.flatnonzero((tk[:-1] > 3.0) & (tk[:-1] < duration_s - 8.0))
+        for k in np.sort(rng.choice(cand, size=min(pauses, cand.size), replace=False)) if cand.size else []:
+            length = rng.uniform(2.0, 5.0)
+            i = int(np.searchsorted(knots_psi, k + 0.45))
+            tp = float(np.interp(k + 0.45, knots_psi, knots_t))
+            knots_t = np.concatenate([knots_t[:i], [tp, tp + length], knots_t[i:] + length])
+            knots_psi = np.concatenate([knots_psi[:i], [k + 0.45, k + 0.45], knots_psi[i:]])
+            quiet = [(a + length * (a > tp), b + length * (b > tp)) for a, b in quiet] + [(tp, tp + length)]
+    heel_strikes = np.interp(kk, knots_psi, knots_t)  # heel strike = 0 % of the reference cycle
 
     # --- knee angle (60 Hz, as from motion capture): the joint follows psi delayed by the EMD
     speed_amp = 1.0 + 0.08 * (v - V_REF_MS) / 0.42
     ta = np.arange(int(round(duration_s * angle_fs))) / angle_fs
-    psi_a = np.interp(ta - emd, tk, kk)
+    psi_a = np.interp(ta - emd, knots_t, knots_psi)
     mid_knee = 0.5 * (knee_t.max() + knee_t.min())
     shape = _lookup(knee_t, psi_a % 1.0) - mid_knee
     angle = (mid_knee + params.knee_offset_deg + np.interp(psi_a, mid, ok)
@@ -168,8 +180,10 @@ def generate_recording(params: SubjectParams, speed_kmh: float, trial: int, dura
     # --- raw EMG (1200 Hz): envelope(psi(t)) x drive x spectrally shaped carrier
     n = int(round(duration_s * emg_fs))
     te = np.arange(n) / emg_fs
-    psi_e = np.interp(te, tk, kk)
+    psi_e = np.interp(te, knots_t, knots_psi)
     drive = (1.0 + 1.5 * (np.interp(psi_e, mid, ak) - 1.0)) * (v / V_REF_MS) ** 0.8
+    for a, b in quiet:  # 0.3 s ramps in and out of standing
+        drive = drive * (1.0 - np.clip(np.minimum(te - a, b - te) / 0.3 + 1.0, 0.0, 1.0) * (te > a - 0.3) * (te < b + 0.3))
     C = len(chans)
     h = _carrier_fir(ref, emg_fs)
     white = rng.standard_normal((n + h.size - 1, C))
@@ -199,7 +213,7 @@ def generate_recording(params: SubjectParams, speed_kmh: float, trial: int, dura
     sos = signal.butter(2, 8.0, fs=emg_fs, output="sos")
     drift = signal.sosfilt(sos, rng.standard_normal((n, C)), axis=0)
     drift *= params.artefact_uv * 0.5 / (drift.std(axis=0) + 1e-12)
-    hs = tk[(tk >= 0) & (tk < duration_s)]  # heel strike = 0 % of the reference cycle
+    hs = heel_strikes[(heel_strikes >= 0) & (heel_strikes < duration_s)]
     f_t, tau = rng.uniform(5, 15), 0.06
     tt = np.arange(int(0.3 * emg_fs)) / emg_fs
     kernel = np.exp(-tt / tau) * np.sin(2 * np.pi * f_t * tt)
@@ -219,17 +233,19 @@ def generate_recording(params: SubjectParams, speed_kmh: float, trial: int, dura
 
     meta = {"generator": "gaitcast.data.synth", "generator_version": GENERATOR_VERSION, "seed": seed,
             "stride_s_mean": round(T, 4), "emd_s": round(emd, 4), "height_cm": params.height_cm,
-            "weight_kg": params.weight_kg, "units": "mV", "mains_hz": mains_hz}
+            "weight_kg": params.weight_kg, "units": "mV", "mains_hz": mains_hz,
+            "standing_pauses_s": [[round(a, 3), round(b, 3)] for a, b in sorted(quiet)]}
     return Recording(emg, emg_fs, angle, angle_fs, chans, params.name, f"v{speed_kmh:g}_t{trial + 1}",
                      speed_kmh, meta)
 
 
 def generate(subjects: int = 10, speeds=DEFAULT_SPEEDS, trials: int = 4, duration_s: float = 60.0,
              channels=DEFAULT_CHANNELS, emg_fs: float = 1200.0, angle_fs: float = 60.0, seed: int = 0,
-             mains_hz: float = 50.0) -> Dataset:
+             mains_hz: float = 50.0, pauses: int = 0) -> Dataset:
     """A synthetic dataset of subjects x speeds x trials recordings (see the module docstring).
 
     Small fast default for tests: `generate(subjects=3, speeds=(3.0,), trials=2, duration_s=20, seed=0)`.
+    `pauses` standing pauses (2-5 s each) are put into every trial (default none).
     """
     chans = check_channels(channels, "synth")
     speeds = tuple(float(s) for s in speeds)
@@ -252,9 +268,10 @@ def generate(subjects: int = 10, speeds=DEFAULT_SPEEDS, trials: int = 4, duratio
         for vi, v in enumerate(speeds):
             for t in range(trials):
                 recs.append(generate_recording(p, v, t, duration_s, chans, emg_fs, angle_fs, seed,
-                                               mains_hz, si, vi))
+                                               mains_hz, si, vi, pauses=pauses))
     manifest = {"meta": {"generator": "gaitcast.data.synth", "generator_version": GENERATOR_VERSION,
                          "seed": seed, "subjects": subjects, "speeds_kmh": list(speeds), "trials": trials,
                          "duration_s": duration_s, "channels": list(chans), "emg_fs": emg_fs,
-                         "angle_fs": angle_fs, "mains_hz": mains_hz, "subject_params": subj}}
+                         "angle_fs": angle_fs, "mains_hz": mains_hz, "pauses": pauses,
+                         "subject_params": subj}}
     return Dataset(recs, manifest)
