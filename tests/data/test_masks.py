@@ -85,3 +85,30 @@ def test_cycles_shorter_than_bins_are_an_error():
     act = np.ones((201, 1), bool)
     with pytest.raises(DataError, match="shorter than 100 samples"):
         principal_mask(act, np.arange(0, 201, 50))
+
+
+def test_synthetic_mask_follows_the_reference_envelopes(small_synth):
+    """The mask is grounded: it correlates with the measured envelope of each muscle, moved onto the
+    flexion-peak-based cycle and shifted by the electromechanical delay."""
+    from gaitcast.data.synth import _tables
+
+    _, knee, env = _tables()
+    peak = np.argmax(knee) / knee.size
+    for s in small_synth.subjects():
+        recs = small_synth.select(subjects=[s]).recordings
+        m = subject_mask(recs)
+        lead = recs[0].meta["emd_s"] / recs[0].meta["stride_s_mean"]
+        ph = ((np.arange(100) + 0.5) / 100 + peak + lead) % 1
+        corr = [np.corrcoef(m[:, c], np.interp(ph * env[ch].size, np.arange(env[ch].size + 1),
+                                               np.append(env[ch], env[ch][0])))[0, 1]
+                for c, ch in enumerate(recs[0].channels)]
+        assert np.median(corr) > 0.5 and min(corr) > 0.25, (s, np.round(corr, 2))
+
+
+def test_uci_masks_are_not_trivial(shared_data):
+    from gaitcast.data import load_dataset
+
+    ds = load_dataset(shared_data / "uci-lower-limb" / "A_TXT" / "3Amar.txt")
+    m = subject_mask(ds.recordings)
+    assert m.shape == (100, 4) and 0 <= m.min() and m.max() <= 1
+    assert (m.max(axis=0) - m.min(axis=0)).max() > 0.3  # gait-phase dependent activity somewhere
