@@ -150,6 +150,44 @@ class PhaseFromCircle:
         return _Wrap(net)
 
 
+def onnx_friendly(module):
+    """A copy of `module` in which every Table I encoder (gaitcast.training.models.encoder.Encoder)
+    is re-expressed with Conv/MaxPool/BatchNormalization, the ops ONNX Runtime runs fastest and the
+    TorchScript exporter can trace (the training side's polyphase ConvPool uses unfold, which it
+    cannot). Same parameters, same arithmetic; export_models checks ONNX against the original."""
+    import copy
+
+    import torch
+    import torch.nn.functional as F
+
+    try:
+        from gaitcast.training.models.encoder import Encoder, SLOPE
+    except ImportError:  # no training side: nothing to re-express
+        return module
+
+    class _ConvEncoder(torch.nn.Module):
+        def __init__(self, enc):
+            super().__init__()
+            self.enc = enc
+
+        def forward(self, x):  # (B, C, L) -> (B, C*T2*16), flattened (channel, time, filter)
+            e = self.enc
+            B, C, L = x.shape
+            h = (torch.matmul(e.spatial.weight, x) + e.spatial.bias[:, None]).reshape(B * C, 1, L)
+            for block, bn in ((e.block1, e.bn1), (e.block2, e.bn2)):
+                h = F.max_pool1d(F.conv1d(h, block.weight, block.bias), block.pool, block.pool)
+                h = F.batch_norm(F.leaky_relu(h, SLOPE), bn.running_mean, bn.running_var, bn.weight, bn.bias,
+                                 False, 0.0, bn.eps)
+            return h.permute(0, 2, 1).reshape(B, -1)
+
+    module = copy.deepcopy(module).eval()
+    for name, child in list(module.named_modules()):
+        if isinstance(child, Encoder):
+            parent = module.get_submodule(name.rpartition(".")[0]) if "." in name else module
+            setattr(parent, name.rpartition(".")[2], _ConvEncoder(child))
+    return module
+
+
 def export_onnx(module, channels: int, length: int, output_names) -> bytes:
     """Trace `module` (eval mode) for a (1, C, L) float32 `window` to ONNX bytes: opset 17, weights
     inside the file, fixed shapes, onnx.checker clean."""
@@ -158,7 +196,7 @@ def export_onnx(module, channels: int, length: int, output_names) -> bytes:
     import onnx
     import torch
 
-    module = module.eval()
+    module = onnx_friendly(module.eval())
     x = torch.zeros(1, channels, length)
     buf = io.BytesIO()
     with torch.no_grad(), warnings.catch_warnings():
@@ -191,3 +229,40 @@ def onnx_vs_torch(module, onnx_bytes: bytes, windows: np.ndarray) -> float:
             for r, g in zip(ref, got):
                 worst = max(worst, float(np.max(np.abs(r.numpy() - g))))
     return worst
+
+
+def _random_windows(n: int, channels: int, length: int, seed: int = 0) -> np.ndarray:
+    # Rectified, z-scored sEMG is non-negative-ish with unit spread: |N(0,1)| - 0.8 covers it.
+    rng = np.random.default_rng(seed)
+    return (np.abs(rng.standard_normal((n, channels, length))) - 0.8).astype(np.float32)
+
+
+def export_models(out, *, model, channels, fs: float, window_length: int, stride: int, horizon: int,
+                  design, mean, std, decoupled: bool, activation_filter: bool, timing=None, mask=None,
+                  real_windows=None, safety=None, quality=None, provenance=None, overwrite=False,
+                  n_random: int = 8) -> dict:
+    """Trace `timing` ((1, C, L) -> phase (1, 2)) and `model` ((1, C, L) -> pattern, amplitude | angle)
+    to ONNX, check ONNX Runtime against torch on random windows and on `real_windows` (N, C, L)
+    (already mask-filtered windows are not needed: the model is checked on whatever it is given),
+    and write the bundle. Returns the parity figures; raises BundleError when ONNX and torch differ
+    by more than PARITY_TOL."""
+    C, L = len(channels), int(window_length)
+    names = ("pattern", "amplitude") if decoupled else ("angle",)
+    model_bytes = export_onnx(model, C, L, names)
+    timing_bytes = export_onnx(timing, C, L, ("phase",)) if timing is not None else None
+    checks = {"random": _random_windows(n_random, C, L)}
+    if real_windows is not None and len(real_windows):
+        checks["real"] = np.asarray(real_windows, np.float32)
+    parity = {}
+    for kind, w in checks.items():
+        parity[f"model_{kind}_max_abs"] = onnx_vs_torch(model, model_bytes, w)
+        if timing_bytes is not None:
+            parity[f"timing_{kind}_max_abs"] = onnx_vs_torch(timing, timing_bytes, w)
+    bad = {k: v for k, v in parity.items() if not v <= PARITY_TOL}
+    if bad:
+        raise BundleError(f"ONNX Runtime and torch disagree beyond {PARITY_TOL:g}: {bad}; the export is not written")
+    write_bundle(out, channels=channels, fs=fs, window_length=L, stride=stride, horizon=horizon, design=design,
+                 mean=mean, std=std, model_onnx=model_bytes, timing_onnx=timing_bytes, mask=mask,
+                 decoupled=decoupled, activation_filter=activation_filter, safety=safety, quality=quality,
+                 provenance={**(provenance or {}), "parity": parity}, overwrite=overwrite)
+    return parity

@@ -178,3 +178,74 @@ def onnx_functions(bundle):
         return {n: np.concatenate([o[i] for o in outs]) for i, n in enumerate(names)}
 
     return run_timing, run_model
+
+
+def torch_functions(timing, model, decoupled: bool):
+    """run_timing / run_model over torch modules: timing (B, C, L) -> (B, 2) phases (e.g. the
+    training side's TimingExport), model (B, C, L) -> (pattern, amplitude) or angle (GaitModelExport)."""
+    import torch
+
+    timing = timing.eval() if timing is not None else None
+    model = model.eval()
+
+    def run_timing(win):
+        with torch.no_grad():
+            return timing(torch.from_numpy(np.ascontiguousarray(win))).numpy()
+
+    def run_model(inp):
+        with torch.no_grad():
+            out = model(torch.from_numpy(np.ascontiguousarray(inp, np.float32)))
+        if decoupled:
+            g, amp = out
+            return {"pattern": g.numpy(), "amplitude": amp.numpy()}
+        return {"angle": (out[0] if isinstance(out, (tuple, list)) else out).numpy()}
+
+    return run_timing, run_model
+
+
+def runtime_predict(bundle, raw: np.ndarray, block_sizes=None, seed: int = 0) -> dict:
+    """The C++ engine over a whole recording, fed in blocks (`block_sizes`: an int, 'random' for
+    random sizes 1..4 strides, or None for one stride)."""
+    from gaitcast.runtime import Runtime
+
+    rt = Runtime(bundle)
+    raw = np.ascontiguousarray(raw, np.float32)
+    n = len(raw)
+    rng = np.random.default_rng(seed)
+    parts, pos = [], 0
+    while pos < n:
+        if block_sizes == "random":
+            m = int(rng.integers(1, 4 * rt.stride + 1))
+        else:
+            m = int(block_sizes or rt.stride)
+        parts.append(rt.process(raw[pos:pos + m]))
+        pos += m
+    p = np.concatenate(parts) if parts else np.zeros(0, rt._impl.process(raw[:0]).dtype)
+    return {name: p[name] for name in p.dtype.names}
+
+
+def recording_for_bundle(rec, manifest: dict) -> np.ndarray:
+    """The recording's raw EMG as (n, C) float32 in the bundle's channel order (picked by name)."""
+    want = list(manifest["channels"])
+    have = list(rec.channels)
+    missing = [c for c in want if c not in have]
+    if missing:
+        raise DataError(f"recording {rec.subject}/{rec.trial} has channels {have}; the bundle needs {want} "
+                        f"(missing {missing}). Record those channels or export a bundle for these.")
+    if abs(float(rec.emg_fs) - float(manifest["fs_hz"])) > 1e-6 * float(manifest["fs_hz"]):
+        raise DataError(f"recording {rec.subject}/{rec.trial} is sampled at {rec.emg_fs:g} Hz; the bundle at "
+                        f"{manifest['fs_hz']:g} Hz. Resample the recording or export a bundle at its rate.")
+    return np.ascontiguousarray(rec.emg[:, [have.index(c) for c in want]], np.float32)
+
+
+def write_csv(path, res: dict) -> None:
+    import csv
+    from pathlib import Path
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(FIELDS)
+        for i in range(len(res["sample_index"])):
+            w.writerow([int(res["sample_index"][i])] + [f"{float(res[k][i]):.9g}" for k in FIELDS[1:-1]]
+                       + [int(res["flags"][i])])
