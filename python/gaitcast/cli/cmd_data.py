@@ -34,8 +34,8 @@ def _info(args) -> int:
         warnings.simplefilter("always")
         ds = load_dataset(args.path, args.format)
         print(f"{args.path}: {len(ds)} recording(s), {len(ds.subjects())} subject(s): {', '.join(ds.subjects())}")
-        print(f"{'recording':<24}{'channels':<28}{'emg Hz':>8}{'angle Hz':>9}{'dur s':>8}{'strides':>8}"
-              f"{'stride s':>10}  notes")
+        print(f"{'recording':<24}{'channels':<28}{'emg Hz':>8}{'angle Hz':>9}{'km/h':>6}{'dur s':>8}"
+              f"{'strides':>8}{'stride s':>11}  notes")
         total = 0
         for r in ds:
             try:
@@ -46,8 +46,9 @@ def _info(args) -> int:
             except DataError as exc:
                 strides, dur, notes = 0, "-", str(exc).split(": ", 1)[-1][:60]
             total += strides
-            print(f"{r.key:<24}{','.join(r.channels):<28}{r.emg_fs:>8g}{r.angle_fs:>9g}{r.duration_s:>8.1f}"
-                  f"{strides:>8}{dur:>10}  {notes}")
+            speed = "-" if r.speed_kmh is None else f"{r.speed_kmh:g}"
+            print(f"{r.key:<24}{','.join(r.channels):<28}{r.emg_fs:>8g}{r.angle_fs:>9g}{speed:>6}"
+                  f"{r.duration_s:>8.1f}{strides:>8}{dur:>11}  {notes}")
         print(f"total: {sum(r.duration_s for r in ds):.1f} s, {total} strides")
     for w in caught:
         print(f"warning: {w.message}")
