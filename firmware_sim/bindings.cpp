@@ -175,6 +175,7 @@ class MitActuator {
       gc_knee_step(&knee_, static_cast<float>(last_torque_ * gear_), kTickUs * 1e-6f);
     });
   }
+  uint32_t next_tick_us() const { return last_tick_ + kTickUs; }
   double motor_pos() const { return gear_ * knee_.angle_deg * 0.017453292519943295 + offset_; }
   gc_mit_motor_t motor_;
   gc_knee_t knee_;
@@ -219,6 +220,7 @@ PYBIND11_MODULE(_firmware, m) {
       .def("receive", &MitActuator::receive, py::arg("arbitration_id"), py::arg("data"),
            py::arg("now_us"))
       .def("advance", &MitActuator::advance, py::arg("now_us"))
+      .def_property_readonly("next_tick_us", &MitActuator::next_tick_us)
       .def_property_readonly("command_id", &MitActuator::command_id)
       .def_property_readonly("reply_id", &MitActuator::reply_id)
       .def_property_readonly("extended", &MitActuator::extended)

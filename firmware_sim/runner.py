@@ -49,6 +49,21 @@ class Runner:
     def status_text(self) -> str: return ""
     def close_link(self) -> None: ...
 
+    def wait(self, timeout_s: float) -> None:
+        """Wait up to timeout_s for the link (or a stop request) and handle what arrived."""
+        fds = [self._wake_r]
+        fd = None if self.disconnected else self.fileno()
+        if fd is not None:
+            fds.append(fd)
+        r, _, _ = select.select(fds, [], [], timeout_s)
+        if self._wake_r in r:
+            try:
+                os.read(self._wake_r, 64)
+            except BlockingIOError:
+                pass
+        if fd is not None and fd in r:
+            self.on_readable(now_us())
+
     def schedule(self, due_us: int, fn, *args) -> None:
         heapq.heappush(self._heap, (due_us, next(self._counter), fn, args))
 
@@ -69,18 +84,7 @@ class Runner:
                     wait_us = 0
                 if self._heap:  # the heap keeps unwrapped microseconds
                     wait_us = min(wait_us, max(0, self._heap[0][0] - self.unwrapped_now()))
-                fds = [self._wake_r]
-                fd = None if self.disconnected else self.fileno()
-                if fd is not None:
-                    fds.append(fd)
-                r, _, _ = select.select(fds, [], [], min(wait_us, 50000) / 1e6)
-                if self._wake_r in r:
-                    try:
-                        os.read(self._wake_r, 64)
-                    except BlockingIOError:
-                        pass
-                if fd is not None and fd in r:
-                    self.on_readable(now_us())
+                self.wait(min(wait_us, 50000) / 1e6)
                 self._run_due()
                 self.tick(now_us())
                 if self.status_line and time.monotonic() - last_status > 1.0:

@@ -94,7 +94,8 @@ class UartSimulator(Runner):
         self._deliver(chunk, now_us())
 
     def _deliver(self, chunk: bytes, t_us: int) -> None:
-        self.device.advance(t_us)  # ticks due before these bytes run first
+        for seq, t_apply in self.device.advance(t_us):  # ticks due before these bytes run first
+            self.targets.applied(seq, t_apply)
         if self._log_decoder is not None:
             for cmd, payload in self._log_decoder.feed(chunk):
                 self.frame_log.write(t_us, "rx", cmd, bytes([cmd]) + payload)

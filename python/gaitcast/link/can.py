@@ -1,0 +1,255 @@
+"""The CAN link: MIT mode of an AK-series actuator through python-can (slcan, socketcan, virtual).
+
+MIT mode has no sequence numbers, device timestamps or states, so this link supplies them on the
+host (docs/protocol.md, "CAN: how telemetry and latency are obtained"):
+- the actuator answers every command frame with exactly one reply; replies are matched to the
+  outstanding targets first-in first-out, giving each TELEMETRY-like record its seq and t_emg_us;
+- latency is the host-measured round trip (command written -> reply read); t_rx_us is None;
+- joint limits, the rate limit and the watchdog of protocol v1 are applied by the host: targets
+  are clamped (and flagged) before packing, and the commanded position moves at most max_rate
+  from the previous command (from the measured angle after enable: no jump). The motor's own
+  timeout (no command: zero torque) is the last line of defence when the host goes silent.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+
+
+from gaitcast.errors import ConfigError
+from gaitcast.link import mit
+from gaitcast.link import protocol as P
+from gaitcast.link.base import Link, LinkError, now_us, wrap_diff_us
+
+
+class CanLink(Link):
+    def __init__(self, interface: str, channel: str, profile: str = "legacy",
+                 motor: str = "AK80-9", motor_id: int = 1, gear_ratio: float = 1.0,
+                 offset_rad: float = 0.0, kp: float = 100.0, kd: float = 2.0,
+                 bitrate: int = 1_000_000, timeout_s: float = 0.5,
+                 motor_range: mit.MotorRange | None = None, **bus_options) -> None:
+        super().__init__()
+        import can
+
+        if profile not in mit.PROFILES:
+            raise ConfigError(f"unknown CAN profile {profile!r}: use {' or '.join(mit.PROFILES)}")
+        if not 0 <= motor_id <= 0x7F:
+            raise ConfigError(f"motor id {motor_id} must be in 0..127")
+        self.range = motor_range or mit.motor_range(motor)
+        if not (self.range.kp_min <= kp <= self.range.kp_max and self.range.kd_min <= kd <= self.range.kd_max):
+            raise ConfigError(f"kp={kp}, kd={kd} outside the motor's Kp {self.range.kp_min}.."
+                              f"{self.range.kp_max}, Kd {self.range.kd_min}..{self.range.kd_max}")
+        self.profile, self.motor_id, self.kp, self.kd = profile, motor_id, kp, kd
+        self.map = mit.KneeMapping(gear_ratio, offset_rad)
+        self.interface, self.channel, self.timeout_s = interface, channel, timeout_s
+        self._cmd_id, self._cmd_ext = mit.cmd_id(profile, motor_id)
+        self._reply_id, self._reply_ext = mit.reply_id(profile, motor_id)
+        opts = dict(bus_options)
+        if interface == "slcan":
+            opts.setdefault("bitrate", bitrate)
+            opts.setdefault("sleep_after_open", 0.0)  # python-can waits 2 s for USB adapters
+            opts.setdefault("timeout", 0.0)
+        try:
+            self.bus = can.Bus(interface=interface, channel=channel, **opts)
+        except (can.CanError, OSError, ValueError) as exc:
+            hint = {"slcan": "is the adapter (or gaitcast-sim can --interface slcan) on this port?",
+                    "socketcan": "does the interface exist and is it up (ip link set can0 up)?",
+                    "virtual": ""}[interface]
+            raise LinkError(f"cannot open CAN {interface} channel {channel!r}: {exc}. {hint}") from None
+        self._config = P.Config()
+        self._state = P.IDLE
+        self._faults = 0
+        self._outstanding: deque = deque(maxlen=256)  # (seq, t_emg_us, t_send_us, clamp bits)
+        self._last_reply: mit.MotorReply | None = None
+        self._last_cmd_angle: float | None = None
+        self._last_cmd_us = 0
+        self._last_frame = None
+        self._telemetry: list[P.Telemetry] = []
+
+    # -- frames
+    def _send(self, data: bytes) -> None:
+        import can
+        try:
+            self.bus.send(can.Message(arbitration_id=self._cmd_id, is_extended_id=self._cmd_ext,
+                                      data=data), timeout=0.01)
+        except (can.CanError, OSError) as exc:
+            self.stats.error("io")
+            raise LinkError(f"CAN send on {self.interface}:{self.channel} failed: {exc}") from None
+        self.stats.sent += 1
+
+    def _is_reply(self, msg) -> bool:
+        if msg.is_error_frame or msg.is_remote_frame:
+            return False
+        if msg.arbitration_id != self._reply_id or msg.is_extended_id != self._reply_ext:
+            return False
+        return self.profile == "cubemars_v3" or (len(msg.data) >= 1 and msg.data[0] == self.motor_id)
+
+    def _recv_all(self) -> list[tuple[mit.MotorReply, int]]:
+        out = []
+        for _ in range(1000):
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                ser = getattr(self.bus, "serialPortOrig", None)  # slcan: acks read as None
+                if ser is not None and ser.in_waiting:
+                    continue
+                break
+            if not self._is_reply(msg):
+                continue
+            try:
+                rep = mit.unpack_reply(self.profile, self.range, bytes(msg.data))
+            except ValueError:
+                self.stats.error("frame")
+                continue
+            self.stats.received += 1
+            self.stats.heard()
+            self._last_reply = rep
+            out.append((rep, now_us()))
+        return out
+
+    def _exchange(self, data: bytes) -> mit.MotorReply:
+        """Send one frame and wait for its reply (blocking commands only)."""
+        self.poll()  # account for what is already in flight
+        n_before = len(self._outstanding)
+        self._send(data)
+        deadline = time.monotonic() + self.timeout_s
+        while time.monotonic() < deadline:
+            for rep, t in self._recv_all():
+                if self._outstanding and n_before:
+                    self._match(rep, t)  # a late answer to a target
+                    n_before -= 1
+                    continue
+                return rep
+            time.sleep(0.0002)
+        self.stats.error("timeout")
+        raise LinkError(f"no answer from motor {self.motor_id} on {self.interface}:{self.channel}"
+                        f" within {self.timeout_s * 1000:.0f} ms: is it powered, on this bus, "
+                        f"with this ID and profile ({self.profile})?")
+
+    # -- status
+    def _status(self) -> P.Status:
+        return P.Status(self._state, self._faults, self.stats.received & 0xFFFF,
+                        self.stats.errors.get("crc", 0), self.stats.errors.get("frame", 0), now_us())
+
+    def _check_faults(self, rep: mit.MotorReply) -> None:
+        hot = rep.error == 1 or (rep.temperature_c is not None and rep.temperature_c > 80.0)
+        if hot:
+            self._faults |= P.FAULT_OVER_TEMP
+            self._state = P.FAULT
+
+    def enable(self) -> P.Status:
+        if self._state in (P.SAFE, P.FAULT):
+            raise LinkError(f"cannot enable in {P.STATE_NAMES[self._state]}: clear_faults() first")
+        rep = self._exchange(mit.ENTER)
+        self._check_faults(rep)
+        if self._state == P.FAULT:
+            raise LinkError("motor reports over-temperature: let it cool, then clear_faults()")
+        self._state = P.ACTIVE
+        self._outstanding.clear()
+        self._last_cmd_angle = self.map.to_knee(rep.p)  # rate-limit from the measured angle
+        self._last_cmd_us = now_us()
+        return self._status()
+
+    def disable(self) -> P.Status:
+        self._exchange(mit.EXIT)
+        if self._state == P.ACTIVE:
+            self._state = P.IDLE
+        return self._status()
+
+    def clear_faults(self) -> P.Status:
+        self._faults = 0
+        if self._state in (P.SAFE, P.FAULT):
+            self._state = P.IDLE
+        return self._status()
+
+    def get_status(self) -> P.Status:
+        self.ping()
+        return self._status()
+
+    def get_config(self) -> P.Config:
+        return self._config
+
+    def set_config(self, config: P.Config | None = None, **fields) -> P.Config:
+        if self._state != P.IDLE:
+            raise LinkError("set_config is accepted in IDLE only: disable() first")
+        cfg = self._merge_config(self._config, config, fields)
+        if not (10 <= cfg.watchdog_ms <= 10000 and cfg.min_angle_deg < cfg.max_angle_deg
+                and cfg.max_rate_dps >= 1.0):
+            raise LinkError(f"invalid config {cfg}: need watchdog 10..10000 ms, min < max, "
+                            "max_rate >= 1 deg/s")
+        self._config = cfg
+        return cfg
+
+    def ping(self) -> float:
+        # The last command again when active (idempotent); a zero-gain command otherwise.
+        data = self._last_frame if self._state == P.ACTIVE and self._last_frame else \
+            mit.pack_command(self.profile, self.range, 0.0, 0.0, 0.0, 0.0, 0.0)
+        t0 = time.monotonic()
+        rep = self._exchange(data)
+        self._check_faults(rep)
+        return time.monotonic() - t0
+
+    # -- the 50 ms loop
+    def send_target(self, angle_deg: float, velocity_dps: float = 0.0, t_emg_us: int | None = None,
+                    flags: int = 0) -> int:
+        if not (math.isfinite(angle_deg) and math.isfinite(velocity_dps)):
+            raise ConfigError(f"target angle {angle_deg} / velocity {velocity_dps} is not finite")
+        seq = self.next_seq()
+        t = now_us()
+        if self._state != P.ACTIVE:
+            self.stats.error(f"nack_{P.NACK_NOT_ENABLED}")
+            return seq  # as the UART device would NACK: nothing is sent
+        c = self._config
+        clamp = 0
+        a = min(max(angle_deg, c.min_angle_deg), c.max_angle_deg)
+        if a != angle_deg:
+            clamp |= P.FAULT_JOINT_CLAMP
+        v = min(max(velocity_dps, -c.max_rate_dps), c.max_rate_dps)
+        if v != velocity_dps:
+            clamp |= P.FAULT_RATE_CLAMP
+        dt = max(wrap_diff_us(t, self._last_cmd_us), 1000) / 1e6
+        step = c.max_rate_dps * dt
+        prev = self._last_cmd_angle if self._last_cmd_angle is not None else a
+        if abs(a - prev) > step:
+            a = prev + math.copysign(step, a - prev)
+            clamp |= P.FAULT_RATE_CLAMP
+        data = mit.pack_command(self.profile, self.range, self.map.to_motor(a),
+                                self.map.vel_to_motor(v), self.kp, self.kd, 0.0)
+        self._outstanding.append((seq, t if t_emg_us is None else t_emg_us, t, clamp))
+        self._send(data)
+        self._last_frame, self._last_cmd_angle, self._last_cmd_us = data, a, t
+        return seq
+
+    def _match(self, rep: mit.MotorReply, t_rx: int) -> None:
+        if not self._outstanding:
+            self.stats.error("unmatched")
+            return
+        seq, t_emg, t_send, clamp = self._outstanding.popleft()
+        lat = wrap_diff_us(t_rx, t_send)
+        self.stats.latencies_us.append(lat)
+        self._check_faults(rep)
+        self._faults = (self._faults & ~(P.FAULT_JOINT_CLAMP | P.FAULT_RATE_CLAMP)) | clamp
+        self._telemetry.append(P.Telemetry(
+            seq, t_emg, None, self.map.to_knee(rep.p), self.map.vel_to_knee(rep.v),
+            self.map.torque_to_knee(rep.t), self._state, self._faults, t_rx, lat))
+
+    def poll(self) -> list[P.Telemetry]:
+        for rep, t in self._recv_all():
+            self._match(rep, t)
+        if self._state == P.ACTIVE:
+            # protocol v1's watchdog, host side: no answer for watchdog_ms -> SAFE
+            quiet_ms = wrap_diff_us(now_us(), self._last_cmd_us) / 1000
+            if self.stats.silent_for_s() * 1000 > self._config.watchdog_ms and quiet_ms < 1e9 \
+                    and self._outstanding:
+                self._state = P.SAFE
+                self._faults |= P.FAULT_WATCHDOG
+        out, self._telemetry = self._telemetry, []
+        return out
+
+    def close(self) -> None:
+        try:
+            self.bus.shutdown()
+        except Exception:  # closing a vanished adapter must not mask the original error
+            pass
+
+
