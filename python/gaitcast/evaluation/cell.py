@@ -56,12 +56,17 @@ def target_mask(split: protocols.Split, threshold: str):
     from gaitcast.data.masks import subject_mask
 
     if split.calib:
-        return subject_mask(split.calib, threshold), "calibration"
+        try:
+            return subject_mask(split.calib, threshold), "calibration"
+        except DataError:  # a calibration part too short for one complete gait cycle
+            fallback = "training-average (calibration part has no complete gait cycle)"
+    else:
+        fallback = "training-average"
     by_subject: dict = {}
     for r in split.train:
         by_subject.setdefault(r.subject, []).append(r)
     masks = [subject_mask(rs, threshold) for rs in by_subject.values()]
-    return np.nanmean(np.stack(masks), axis=0), "training-average"
+    return np.nanmean(np.stack(masks), axis=0), fallback
 
 
 def extrema_flags(lab, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -49,7 +49,7 @@ def _natural(s: str):
 
 def source_range(rec: Recording) -> tuple[str, int, int]:
     """(original recording key, first EMG sample, end sample) this recording covers."""
-    src = rec.meta.get("source")
+    src = rec.meta.get("split_source")
     if src:
         return src["key"], int(src["start"]), int(src["end"])
     return rec.key, 0, int(rec.emg.shape[0])
@@ -57,7 +57,7 @@ def source_range(rec: Recording) -> tuple[str, int, int]:
 
 def slice_recording(rec: Recording, start: int, end: int, part: str) -> Recording:
     """EMG samples [start, end) of `rec` and the angle over the same time span, as a new recording
-    whose trial name says which part it is (meta["source"] records the original sample range)."""
+    whose trial name says which part it is (meta["split_source"] records the original sample range)."""
     n = rec.emg.shape[0]
     if not (0 <= start < end <= n):
         raise DataError(f"{rec.key}: slice [{start}, {end}) is outside its {n} EMG samples")
@@ -74,7 +74,7 @@ def slice_recording(rec: Recording, start: int, end: int, part: str) -> Recordin
         angle, angle_fs = angle_on_emg_timeline(rec)[start:end], rec.emg_fs
     key, s0, _ = source_range(rec)
     meta = dict(rec.meta)
-    meta["source"] = {"key": key, "start": s0 + start, "end": s0 + end}
+    meta["split_source"] = {"key": key, "start": s0 + start, "end": s0 + end}
     return Recording(rec.emg[start:end], rec.emg_fs, angle, angle_fs, rec.channels, rec.subject,
                      f"{rec.trial}#{part}", rec.speed_kmh, meta)
 

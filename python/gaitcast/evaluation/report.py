@@ -350,6 +350,10 @@ def notes(v: View) -> list[str]:
         out.append("k = 0: the target has no calibration data, so the activation methods (B, C) use the "
                    "average of the training subjects' principal masks as the target's mask (the paper "
                    "leaves this column empty).")
+    short = sorted({c["mask_source"] for c in v.cells if str(c.get("mask_source") or "").startswith("training-average (")})
+    if short:
+        out.append("Where a target's calibration part held no complete gait cycle, its mask fell back to the "
+                   "training subjects' average as for k = 0 (results.json mask_source: " + "; ".join(short) + ").")
     p = r.get("protocol", {})
     if p.get("one_recording"):
         out.append(f"One recording per subject: the target's calibration part is the first "

@@ -92,11 +92,16 @@ class RidgeModel:
                 "alpha_calib": self.alpha_calib}
 
 
-def _windows_of(recs, spec, prep, L):
+def _windows_of(recs, spec, prep, L, log=None):
     """Per recording: (features, labels), split into fit and validation parts (last VAL_FRACTION)."""
     fit_F, fit_y, val_F, val_y = [], [], [], []
     for r in recs:
-        s, y = labelled_windows(r, spec)
+        try:
+            s, y = labelled_windows(r, spec)
+        except DataError as exc:  # a short calibration part may hold no complete gait cycle
+            if log:
+                log(f"ridge: skipped {r.key}: {exc}")
+            continue
         if s.size == 0:
             continue
         F = features(prep(r), s, L)
@@ -106,8 +111,7 @@ def _windows_of(recs, spec, prep, L):
         fit_F.append(F[:cut]); fit_y.append(y[:cut])
         val_F.append(F[gap:]); val_y.append(y[gap:])
     if not fit_F:
-        raise DataError("no labelled training windows: the training recordings have no gait cycles "
-                        "long enough for one window")
+        return None
     return (np.concatenate(fit_F), np.concatenate(fit_y), np.concatenate(val_F), np.concatenate(val_y))
 
 
@@ -119,7 +123,11 @@ def fit_ridge(task):
         warnings.simplefilter("ignore", UserWarning)
         design = dsp.design_chain(r0.emg_fs, band=(20.0, min(450.0, 0.45 * r0.emg_fs)))
     prep = _Prep(task.train, design)
-    Ft, yt, Fv, yv = _windows_of(task.train, spec, prep, L)
+    parts = _windows_of(task.train, spec, prep, L, task.log)
+    if parts is None:
+        raise DataError("no labelled training windows: the training recordings have no gait cycles "
+                        "long enough for one window")
+    Ft, yt, Fv, yv = parts
     f_mean, f_std = Ft.mean(axis=0), Ft.std(axis=0) + 1e-9
     add1 = lambda F: np.hstack([(F - f_mean) / f_std, np.ones((F.shape[0], 1))])  # noqa: E731
     Xt, Xv = add1(Ft), add1(Fv)
@@ -130,8 +138,11 @@ def fit_ridge(task):
     alpha = ALPHAS[int(np.argmin(errs))]
     w = _ridge(np.vstack([Xt, Xv]), np.concatenate([yt, yv]), alpha)
     alpha_c = None
-    if task.calib:
-        Fc, yc, Fcv, ycv = _windows_of(task.calib, spec, prep, L)
+    calib = _windows_of(task.calib, spec, prep, L, task.log) if task.calib else None
+    if task.calib and calib is None:
+        task.log("ridge: the calibration part has no labelled window; no fine-tuning")
+    if calib is not None:
+        Fc, yc, Fcv, ycv = calib
         Xc, Xcv = add1(Fc), add1(Fcv)
         if len(ycv) < MIN_VAL_WINDOWS:
             # Too short a calibration part to hold some of it out: a fixed, moderate pull.
