@@ -26,9 +26,14 @@ def rectified(rec, design=None) -> np.ndarray:
     chain as training and the runtime."""
     from gaitcast import dsp
 
-    # The default 20-500 Hz band, its upper edge kept below 0.45 fs as design_chain would clamp it
-    # (said here so that 1000 Hz data does not warn on every recording).
-    design = design or dsp.design_chain(rec.emg_fs, band=(20.0, min(500.0, 0.45 * rec.emg_fs)))
+    if design is None:
+        import warnings
+
+        # design_chain's clamp of 500 Hz to 0.45 fs is expected for 1000 Hz data: not worth a
+        # warning per recording here (the design's `notes` still record it).
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="upper band edge", category=UserWarning)
+            design = dsp.design_chain(rec.emg_fs)
     return dsp.preprocess(rec.emg, design)
 
 
