@@ -1,0 +1,207 @@
+"""`gaitcast bench runtime`: per-hop latency of the C++ runtime (all stages, both models) for the
+paper's 8 x 1200 configuration, beside PyTorch eager and onnxruntime from Python running the same
+models and the same hop pipeline in the same process, on one core.
+
+The models are the training side's networks (proposed model A,B,C and the timing predictor), randomly
+initialised: latency does not depend on the weights. `--bundle` measures an exported bundle instead
+(then only the C++ and onnxruntime-from-Python figures, as the torch modules are not in a bundle).
+"""
+from __future__ import annotations
+
+import time
+
+from gaitcast.bench._common import add_json_arg, pin_one_core, write_json
+
+STAGES = ("filter", "timing", "masking", "model", "safety", "total")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("runtime", help="C++ runtime hop latency vs torch eager and onnxruntime (Python)")
+    p.add_argument("--hops", type=int, default=10000, help="C++ runtime hops to time (default 10000)")
+    p.add_argument("--ref-hops", type=int, default=1000,
+                   help="hops for the torch eager and onnxruntime-from-Python references (default 1000)")
+    p.add_argument("--channels", type=int, default=8)
+    p.add_argument("--fs", type=float, default=1200.0, help="sampling rate, Hz (window = 1 s = fs samples)")
+    p.add_argument("--bundle", help="measure this bundle instead of the generated 8 x 1200 models")
+    add_json_arg(p)
+    p.set_defaults(func=run)
+
+
+def _pct(a, q):
+    import numpy as np
+
+    return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
+
+
+def _make_bundle(tmp, C: int, fs: float):
+    import numpy as np
+    import torch
+
+    from gaitcast import dsp
+    from gaitcast.export import export_models
+    from gaitcast.training.models import build_model
+    from gaitcast.training.models.proposed import GaitModelExport
+    from gaitcast.training.models.timing import TimingExport, TimingPredictor
+
+    torch.manual_seed(0)
+    L, S = int(round(fs)), int(round(0.05 * fs))
+    model = GaitModelExport(build_model("proposed", C, L, "A,B,C").eval()).eval()
+    timing = TimingExport(TimingPredictor(C, L).eval()).eval()
+    design = dsp.design_chain(fs, band=(20.0, 500.0), order=8, notch_hz=50.0)
+    bins = 100
+    p = (np.arange(bins) + 0.5) / bins
+    mask = np.clip(np.stack([np.sin(2 * np.pi * (p + k / C)) for k in range(C)], 1), 0, None) + 0.05
+    names = ["RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL"][:C] + [f"CH{i}" for i in range(8, C)]
+    export_models(tmp, model=model, timing=timing, channels=names, fs=fs, window_length=L, stride=S, horizon=S,
+                  design=design, mean=np.full(C, 1e-5), std=np.full(C, 1e-5), decoupled=True,
+                  activation_filter=True, mask=mask, provenance={"run": "bench: random init"}, overwrite=True)
+    return model, timing
+
+
+def _raw(C: int, fs: float, seconds: float = 30.0):
+    import numpy as np
+
+    try:
+        from gaitcast.data.synth import generate
+
+        ds = generate(subjects=1, speeds=(3.0,), trials=1, duration_s=seconds, emg_fs=fs, seed=0,
+                      channels=("RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL")[:C])
+        return np.ascontiguousarray(ds.recordings[0].emg, np.float32)
+    except Exception:  # any channel count: band-limited noise bursts are as costly to process
+        rng = np.random.default_rng(0)
+        return (rng.standard_normal((int(seconds * fs), C)) * 1e-5).astype(np.float32)
+
+
+def _python_hops(man, raw, run_timing, run_model, hops: int):
+    """The hop pipeline in Python around the given model calls: preprocess the stride's samples
+    (the C++ chain), window copy, timing, mask slice + filter (numpy), model, angle + clamp."""
+    import numpy as np
+
+    from gaitcast import dsp
+    from gaitcast.data.masks import activation_filter, mask_slice
+
+    C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
+    pre = dsp.Preprocessor(dsp.ChainDesign.from_dict(man["filter"]), C, man["calibration"]["mean"],
+                           man["calibration"]["std"])
+    mask = np.asarray(man["activation_mask"]["values"])
+    ring = np.zeros((L, C), np.float32)
+    x = pre.process(raw[:L])
+    ring[:] = x
+    pos, times = L, []
+    lo, hi = man["safety"]["min_angle_deg"], man["safety"]["max_angle_deg"]
+    for _ in range(hops + 5):
+        if pos + S > len(raw):
+            pos = 0
+        t0 = time.perf_counter_ns()
+        blk = pre.process(raw[pos:pos + S])
+        ring = np.concatenate([ring[S:], blk])
+        win = np.ascontiguousarray(ring.T)[None]
+        ph = run_timing(win)[0]
+        inp = activation_filter(win[0], mask_slice(mask, float(ph[0]), float(ph[1]), L).T)[None]
+        g, amp = run_model(inp)
+        angle = min(max(float(amp[0, 0]) * float(g[0, 0]) + float(amp[0, 1]), lo), hi)
+        times.append(time.perf_counter_ns() - t0)
+        pos += S
+    del angle
+    return times[5:]
+
+
+def run(args) -> int:
+    import json
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+
+    import gaitcast  # noqa: F401  (telemetry off before onnxruntime loads)
+    from gaitcast.errors import ConfigError
+    from gaitcast.runtime import Runtime
+
+    if args.hops < 1 or args.ref_hops < 1:
+        raise ConfigError("--hops and --ref-hops must be >= 1")
+    pin_one_core()
+    tmp = tempfile.TemporaryDirectory(prefix="gaitcast-bench-")
+    model = timing = None
+    if args.bundle:
+        bundle = Path(args.bundle)
+    else:
+        bundle = Path(tmp.name) / "bundle"
+        print(f"bench runtime: exporting randomly initialised {args.channels} x {int(round(args.fs))} models ...", flush=True)
+        model, timing = _make_bundle(bundle, args.channels, args.fs)
+    man = json.loads((bundle / "manifest.json").read_text())
+    C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
+    raw = _raw(C, float(man["fs_hz"]))
+
+    # --- C++ runtime: one stride per call, like the loop; stage times measured inside C++.
+    rt = Runtime(bundle)
+    rt.process(raw[:L + 10 * S])  # warm-up: first window + 10 hops
+    rt.reset_histograms()
+    call_ns, pos, recs = [], L + 10 * S, []
+    while len(recs) < args.hops:
+        if pos + S > len(raw):
+            pos = 0
+        t0 = time.perf_counter_ns()
+        out = rt.process(raw[pos:pos + S])
+        call_ns.append(time.perf_counter_ns() - t0)
+        if len(out):
+            recs.append(out)
+        pos += S
+    recs = np.concatenate(recs)[:args.hops]
+    cpp = {s: recs[f"{s}_ns"] / 1e6 for s in STAGES}
+
+    # --- references, same process, same models, one thread.
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    so.inter_op_num_threads = 1
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    ts = ort.InferenceSession(str(bundle / "timing.onnx"), so, providers=["CPUExecutionProvider"])
+    ms = ort.InferenceSession(str(bundle / "model.onnx"), so, providers=["CPUExecutionProvider"])
+    ort_ns = _python_hops(man, raw, lambda w: ts.run(None, {"window": w})[0],
+                          lambda x: ms.run(None, {"window": x}), args.ref_hops)
+    torch_ns = None
+    if model is not None:
+        import torch
+
+        torch.set_num_threads(1)
+        with torch.inference_mode():
+            torch_ns = _python_hops(man, raw, lambda w: timing(torch.from_numpy(w)).numpy(),
+                                    lambda x: tuple(t.numpy() for t in model(torch.from_numpy(x))), args.ref_hops)
+
+    hop50, hop99, hop999, hopmax = (_pct(cpp["total"], q) for q in (50, 99, 99.9, 100))
+    ort50 = _pct(ort_ns, 50) / 1e6
+    print(f"\ngaitcast bench runtime: {C} x {L} window, stride {S}, {len(recs)} hops, one core "
+          f"(ONNX Runtime {rt._impl and ort.__version__}, one intra-op thread)")
+    print(f"{'stage':<10}{'p50 ms':>10}{'p99 ms':>10}{'p99.9 ms':>10}{'max ms':>10}")
+    for s in STAGES:
+        a = cpp[s]
+        print(f"{s:<10}{_pct(a, 50):>10.3f}{_pct(a, 99):>10.3f}{_pct(a, 99.9):>10.3f}{_pct(a, 100):>10.3f}")
+    print(f"{'py call':<10}{_pct(call_ns, 50) / 1e6:>10.3f}{_pct(call_ns, 99) / 1e6:>10.3f}"
+          f"{_pct(call_ns, 99.9) / 1e6:>10.3f}{_pct(call_ns, 100) / 1e6:>10.3f}   (Runtime.process from Python, incl. binding)")
+    figures = {"channels": C, "window": L, "stride": S, "hops": int(len(recs)), "ref_hops": args.ref_hops,
+               "hop_p50_ms": hop50, "hop_p99_ms": hop99, "hop_p999_ms": hop999, "hop_max_ms": hopmax,
+               "stages": {s: {"p50_ms": _pct(cpp[s], 50), "p99_ms": _pct(cpp[s], 99), "p999_ms": _pct(cpp[s], 99.9),
+                              "max_ms": _pct(cpp[s], 100)} for s in STAGES},
+               "python_call_p50_ms": _pct(call_ns, 50) / 1e6,
+               "onnxruntime_python_hop_p50_ms": ort50, "onnxruntime_python_hop_p99_ms": _pct(ort_ns, 99) / 1e6,
+               "speedup_vs_onnxruntime_python": ort50 / hop50,
+               "onnxruntime_version": ort.__version__}
+    print(f"\nonnxruntime from Python: hop p50 {ort50:.3f} ms, p99 {_pct(ort_ns, 99) / 1e6:.3f} ms "
+          f"-> C++ runtime {ort50 / hop50:.2f}x faster at p50")
+    if torch_ns is not None:
+        t50 = _pct(torch_ns, 50) / 1e6
+        figures.update(torch_hop_p50_ms=t50, torch_hop_p99_ms=_pct(torch_ns, 99) / 1e6, speedup_vs_torch=t50 / hop50)
+        print(f"PyTorch eager (1 thread): hop p50 {t50:.3f} ms, p99 {_pct(torch_ns, 99) / 1e6:.3f} ms "
+              f"-> C++ runtime {t50 / hop50:.2f}x faster at p50")
+    else:
+        figures.update(torch_hop_p50_ms=None, speedup_vs_torch=None)
+        print("PyTorch eager: not measured (--bundle holds no torch modules)")
+    goals = [("p50 <= 1.0 ms", hop50 <= 1.0), ("p99 <= 1.5 ms", hop99 <= 1.5)]
+    if figures["speedup_vs_torch"] is not None:
+        goals.append(("speedup vs torch >= 2.5x", figures["speedup_vs_torch"] >= 2.5))
+    figures["goals_met"] = {g: bool(ok) for g, ok in goals}
+    print("goals: " + ", ".join(f"{g}: {'met' if ok else 'NOT met'}" for g, ok in goals))
+    write_json(args.json, figures)
+    tmp.cleanup()
+    return 0
