@@ -50,6 +50,8 @@ class UartSimulator(Runner):
         self.frame_log = FrameLog(frame_log) if frame_log else None
         self.targets = TargetLog(target_log)
         self.replies = {"telemetry": 0, "nack": 0, "other": 0}
+        self.transitions: list[tuple[int, int, int]] = []
+        self._last_state = self.device.state
         self.nack_reasons: dict[int, int] = {}
         self._log_decoder = None
         if self.frame_log:
@@ -128,6 +130,10 @@ class UartSimulator(Runner):
     def tick(self, t_us: int) -> None:
         for seq, t_apply in self.device.advance(t_us):
             self.targets.applied(seq, t_apply)
+        state = self.device.state
+        if state != self._last_state:  # e.g. the watchdog tripping: (time, old, new)
+            self.transitions.append((t_us, self._last_state, state))
+            self._last_state = state
 
     def next_tick_us(self) -> int:
         return self.device.next_tick_us

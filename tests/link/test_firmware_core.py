@@ -1,0 +1,47 @@
+"""The C firmware core through the simulator's binding: the shared scripted session and rules."""
+import json
+from pathlib import Path
+
+from firmware_sim import _firmware
+from gaitcast.link import protocol as P
+
+UART = json.loads((Path(__file__).resolve().parents[1] / "vectors" / "uart.json").read_text())
+
+
+def test_scripted_session_matches_vectors():
+    dev = _firmware.UartDevice(0, 0.0)  # the vectors assume a joint at 0 deg
+    for step in UART["session"]:
+        assert dev.receive(bytes.fromhex(step["rx"]), step["now_us"]).hex(" ").upper() == step["tx"], step["name"]
+
+
+def test_watchdog_trips_after_watchdog_ms_and_recovery_rule():
+    t = 1_000_000
+    dev = _firmware.UartDevice(t, 40.0)
+    dev.receive(P.build_frame(P.ENABLE), t)
+    dev.receive(P.build_frame(P.SET_TARGET, P.pack_target(1, 0, 40.0, 0, 0)), t)
+    trip = None
+    for ms in range(1, 400):
+        dev.advance(t + ms * 1000)
+        if dev.state == P.SAFE:
+            trip = ms
+            break
+    assert trip is not None and 150 < trip <= 151
+    assert dev.faults & P.FAULT_WATCHDOG
+    now = t + 400_000
+    dev.advance(now)  # time runs forward for the controller before the next bytes arrive
+    assert P.FrameDecoder().feed(dev.receive(P.build_frame(P.ENABLE), now))[0][0] == P.NACK
+    dev.receive(P.build_frame(P.CLEAR_FAULTS), now)
+    assert dev.state == P.IDLE
+    dev.receive(P.build_frame(P.ENABLE), now)
+    measured = dev.angle_deg
+    dev.receive(P.build_frame(P.SET_TARGET, P.pack_target(9, 0, 110.0, 0, 0)), now)
+    dev.advance(now + 20_000)  # 20 ms at 500 deg/s: the setpoint is 10 deg from the joint
+    assert abs(dev.setpoint_deg - (measured + 10.0)) < 1.1
+
+
+def test_knee_parameters_are_checked():
+    import pytest
+    with pytest.raises(ValueError, match="unknown knee parameter 'mass'"):
+        _firmware.UartDevice(0, 10.0, {"mass": 3})
+    with pytest.raises(ValueError, match="min_angle < max_angle"):
+        _firmware.UartDevice(0, 10.0, {"min_angle_deg": 50, "max_angle_deg": 10})
