@@ -77,3 +77,18 @@ def test_unknown_model_named_with_the_choices():
 
     with pytest.raises(ConfigError, match="unknown model 'rige'.*ridge"):
         resolve("rige")
+
+
+def test_grid_parts_are_a_union_of_sub_grids(tmp_path, multi_trial):
+    ds, path = multi_trial
+    f = tmp_path / "g.toml"
+    f.write_text(f'[grid]\ndata = "{path}"\nmodels = ["ridge"]\ntarget_trials = [0, 1]\n'
+                 '[[grid.part]]\nmodels = ["ridge", "mean"]\n'
+                 '[[grid.part]]\nmodels = ["ridge"]\ntarget_trials = [2]\nsubjects = ["S01"]\n')
+    spec = grid.make_spec(grid.load_toml(f))
+    units = grid.expand(spec, ds, "fp")
+    # part 1: 2 models x 2 k x 3 subjects; part 2: ridge k=2 on S01 only
+    assert len(units) == 12 + 1 and len({u["hash"] for u in units}) == 13
+    f.write_text(f'[grid]\ndata = "{path}"\n[[grid.part]]\nprotocol = "trials"\n')
+    with pytest.raises(ConfigError, match="cannot vary between parts"):
+        grid.make_spec(grid.load_toml(f))

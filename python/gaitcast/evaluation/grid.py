@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from gaitcast.errors import ConfigError
@@ -45,6 +45,7 @@ class GridSpec:
     horizon_s: float = 0.05
     reference: str = "baseline"           # the model the paired test compares against
     train: dict = field(default_factory=dict)  # extra training-config overrides, passed through
+    part: list = field(default_factory=list)   # sub-grids ([[grid.part]]): the grid is their union
 
     def validate(self) -> "GridSpec":
         if not self.data:
@@ -73,6 +74,13 @@ class GridSpec:
             raise ConfigError(f"epochs must be >= 1, got {self.epochs}")
         from gaitcast.evaluation.models import resolve
 
+        axes = {"models", "variants", "thresholds", "target_trials", "seeds", "subjects", "epochs", "train"}
+        for i, part in enumerate(self.part):
+            bad = sorted(set(part) - axes)
+            if bad:
+                raise ConfigError(f"grid part {i + 1}: key(s) {bad} cannot vary between parts; "
+                                  f"a part may set {sorted(axes)}")
+            replace(self, part=[], **part).validate()
         for m in self.models:
             resolve(m)  # an unknown model fails now, not in every unit
             for v in self.variants:
@@ -118,7 +126,20 @@ def cell_key(u: dict) -> tuple:
 
 def expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
     """Every unit of the grid, in a stable order. The folds come from the protocol's splits, so a
-    configuration that cannot be split (k too large, too few subjects) fails here, before any run."""
+    configuration that cannot be split (k too large, too few subjects) fails here, before any run.
+    With parts, the union of the parts' units (each part = the base grid with its own axes)."""
+    if spec.part:
+        units, seen = [], set()
+        for part in spec.part:
+            for u in expand(replace(spec, part=[], **part), ds, fingerprint):
+                if u["hash"] not in seen:
+                    seen.add(u["hash"])
+                    units.append(u)
+        return units
+    return _expand(spec, ds, fingerprint)
+
+
+def _expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
     from gaitcast.data.windows import WindowSpec
 
     wspec = WindowSpec(spec.window_s, spec.stride_s, spec.horizon_s)
