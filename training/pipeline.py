@@ -1,0 +1,216 @@
+"""From recordings to training batches: preprocessing, labels, per-subject statistics and masks,
+windows (views) and a batch iterator.
+
+Leakage rules: the z-score statistics and principal activation masks of a subject come only from
+the recordings handed in for learning (training recordings, or the target's calibration part); test
+recordings are preprocessed with those stored values. Preprocessing is the C++ chain of gaitcast.dsp
+(the runtime's own code); normalisation is per subject (each user calibrates the runtime with their
+own 20 s recording, paper Section III-D).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gaitcast.errors import DataError
+
+SETTLE_S = 0.5  # filter start-up transient left out of the statistics (as gaitcast.dsp.calibrate)
+
+
+def chain_design(cfg: dict, fs: float):
+    from gaitcast import dsp
+
+    d = cfg["data"]
+    notch = float(d["notch_hz"]) or None
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the upper-edge clamp is recorded in design.notes
+        return dsp.design_chain(fs, band=tuple(d["band_hz"]), order=int(d["order"]), notch_hz=notch)
+
+
+def check_compatible(recordings) -> tuple[tuple[str, ...], float]:
+    """All recordings must share channels (names and order) and EMG rate."""
+    recordings = list(recordings)
+    if not recordings:
+        raise DataError("no recordings to train on; check --data and the subject selection")
+    ch, fs = recordings[0].channels, recordings[0].emg_fs
+    for r in recordings[1:]:
+        if r.channels != ch:
+            raise DataError(f"recording {r.key} has channels {list(r.channels)} but {recordings[0].key} has "
+                            f"{list(ch)}; one model needs the same channels in the same order")
+        if r.emg_fs != fs:
+            raise DataError(f"recording {r.key} is at {r.emg_fs:g} Hz but {recordings[0].key} at {fs:g} Hz; "
+                            "resample to one rate first")
+    return ch, fs
+
+
+def head(rec, fraction: float):
+    """The first `fraction` of a recording as its own Recording (a target's calibration part)."""
+    from gaitcast.data.recording import Recording
+
+    n = int(round(rec.emg.shape[0] * fraction))
+    m = int(round(rec.angle.size * fraction))
+    return Recording(rec.emg[:n], rec.emg_fs, rec.angle[:m], rec.angle_fs, rec.channels, rec.subject,
+                     f"{rec.trial}[:{fraction:g}]", rec.speed_kmh, dict(rec.meta, calibration_part=fraction))
+
+
+@dataclass
+class Prepared:
+    """One preprocessed, labelled recording."""
+
+    key: str
+    subject: str
+    rectified: np.ndarray          # (n, C) filtered + rectified, not z-scored
+    labels: object                 # GaitLabels
+    z: np.ndarray | None = None    # (n, C) z-scored (filled by `normalise`)
+    windows: object | None = None  # gaitcast.data.windows.Windows
+
+
+def prepare(rec, design, require_cycles: bool = True) -> Prepared:
+    from gaitcast import dsp
+    from gaitcast.data.labels import gait_labels
+
+    lab = gait_labels(rec) if require_cycles else None
+    return Prepared(rec.key, rec.subject, dsp.preprocess(rec.emg, design), lab)
+
+
+def subject_stats(items: list[Prepared], fs: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per-subject (mean, std) of the rectified EMG, pooled over that subject's recordings."""
+    acc: dict[str, list] = {}
+    skip = int(SETTLE_S * fs)
+    for it in items:
+        y = it.rectified[skip:] if it.rectified.shape[0] > 4 * skip else it.rectified
+        y = y.astype(np.float64)
+        a = acc.setdefault(it.subject, [0, 0.0, 0.0])
+        a[0] += y.shape[0]
+        a[1] = a[1] + y.sum(axis=0)
+        a[2] = a[2] + np.square(y).sum(axis=0)
+    out = {}
+    for s, (n, s1, s2) in acc.items():
+        mean = s1 / n
+        std = np.sqrt(np.maximum(s2 / n - mean ** 2, 0.0))
+        bad = np.flatnonzero(~(std > 0))
+        if bad.size:
+            raise DataError(f"subject {s}: channel(s) {bad.tolist()} are flat (std 0); check the electrodes")
+        out[s] = (mean, std)
+    return out
+
+
+def pooled_stats(stats: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Average of per-subject statistics (used for a subject that brought no calibration data)."""
+    means = np.stack([m for m, _ in stats.values()])
+    stds = np.stack([s for _, s in stats.values()])
+    return means.mean(axis=0), stds.mean(axis=0)
+
+
+def subject_masks(items: list[Prepared], fs: float, threshold: str, bins: int) -> dict[str, np.ndarray]:
+    """Per-subject principal activation masks (bins, C) from the given (learning) recordings."""
+    from gaitcast.data.masks import cycle_bins, detect_activation
+
+    parts: dict[str, list] = {}
+    for it in items:
+        act = detect_activation(it.rectified, fs, threshold)
+        parts.setdefault(it.subject, []).append(cycle_bins(act, it.labels.cycles, bins))
+    out = {}
+    for s, p in parts.items():
+        m = np.nanmean(np.concatenate(p), axis=0)
+        out[s] = np.nan_to_num(m, nan=float(np.nanmean(m)) if np.isfinite(m).any() else 0.0)
+    return out
+
+
+def normalise(it: Prepared, rec, mean, std, design) -> None:
+    """z-scored EMG from the C++ chain run with the statistics (the runtime's exact code path)."""
+    from gaitcast import dsp
+
+    it.z = dsp.preprocess(rec.emg, design, mean, std)
+
+
+def split_starts(starts: np.ndarray, n: int, L: int, H: int, val_fraction: float):
+    """Split a recording's window starts in time: train windows end (label included) before the cut,
+    validation windows start one full window after it, so no sample is in both."""
+    if val_fraction <= 0:
+        return starts, starts[:0]
+    cut = int(n * (1.0 - val_fraction))
+    train = starts[starts + L - 1 + H < cut]
+    val = starts[starts >= cut + L]
+    return train, val
+
+
+def thin(idx: np.ndarray, cap: int) -> np.ndarray:
+    if cap and idx.size > cap:
+        return idx[np.linspace(0, idx.size - 1, cap).round().astype(np.int64)]
+    return idx
+
+
+@dataclass
+class WindowSet:
+    """Windows of several recordings addressed by one flat index; windows stay views until batched.
+
+    Arrays are (N,): rec (which recording), start (sample), subject (index into `subjects`),
+    pattern, mu, sigma, angle (at the label sample), phase_start, phase_end (true phases).
+    """
+
+    views: list                    # per recording: (n - L + 1, C, L) read-only window view
+    rec: np.ndarray
+    start: np.ndarray
+    subject: np.ndarray
+    pattern: np.ndarray
+    mu: np.ndarray
+    sigma: np.ndarray
+    angle: np.ndarray
+    phase_start: np.ndarray
+    phase_end: np.ndarray
+    channels: int
+    length: int
+    keys: list = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.start.size)
+
+    def targets(self, decouple: bool) -> np.ndarray:
+        return (np.stack([self.pattern, self.mu, self.sigma], 1) if decouple
+                else self.angle[:, None]).astype(np.float32)
+
+    def gather(self, idx, out: np.ndarray | None = None) -> np.ndarray:
+        """(B, C, L) float32 copy of the windows at flat indices `idx` (grouped per recording)."""
+        idx = np.asarray(idx)
+        out = np.empty((idx.size, self.channels, self.length), np.float32) if out is None else out
+        recs = self.rec[idx]
+        for r in np.unique(recs):
+            pos = np.flatnonzero(recs == r)
+            out[pos] = self.views[r][self.start[idx[pos]]]
+        return out
+
+
+def build_windowset(items: list[Prepared], spec, fs: float, subjects: list[str], which: str = "all",
+                    val_fraction: float = 0.0, cap: int = 0) -> WindowSet:
+    """Windows of prepared, normalised recordings. `which`: 'all', 'train' or 'val' part in time."""
+    from gaitcast.data.windows import make_windows
+
+    L, _, H = spec.samples(fs)
+    cols = {k: [] for k in ("rec", "start", "subject", "pattern", "mu", "sigma", "angle", "ps", "pe")}
+    views, keys = [], []
+    for r, it in enumerate(items):
+        w = make_windows(it.z, it.labels, fs, spec)
+        n = it.z.shape[0]
+        keep = np.arange(len(w))
+        if which != "all":
+            tr, va = split_starts(w.starts, n, L, H, val_fraction)
+            chosen = tr if which == "train" else va
+            keep = np.flatnonzero(np.isin(w.starts, chosen))
+        keep = thin(keep, cap)
+        views.append(w.x)
+        keys.append(it.key)
+        cols["rec"].append(np.full(keep.size, r, np.int64))
+        cols["start"].append(w.starts[keep])
+        cols["subject"].append(np.full(keep.size, subjects.index(it.subject), np.int64))
+        for k, src in (("pattern", w.pattern), ("mu", w.mu), ("sigma", w.sigma), ("angle", w.angle),
+                       ("ps", w.phase_start), ("pe", w.phase_end)):
+            cols[k].append(src[keep])
+    cat = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in cols.items()}
+    C = items[0].z.shape[1] if items else 0
+    return WindowSet(views, cat["rec"].astype(np.int64), cat["start"].astype(np.int64),
+                     cat["subject"].astype(np.int64), cat["pattern"], cat["mu"], cat["sigma"], cat["angle"],
+                     cat["ps"], cat["pe"], C, L, keys)

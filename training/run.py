@@ -1,0 +1,369 @@
+"""The Python API of training and the run folder.
+
+    run = train_pipeline(train_recordings, calib_recordings, config, out="runs/r1")
+    pred = predict(run, recording)            # per-window angle (+ G, mu, sigma, phases)
+    run = load_run("runs/r1")                 # what `gaitcast export` reads
+
+Run folder layout (docs/model.md, "Run folder"):
+    config.toml        fully resolved config          run.json      everything else as plain data:
+    model.pt           final weights (state_dict)                    channels, fs, window spec, model
+    model_offline.pt   weights after step 2                          name/variant, target, subjects,
+    timing.pt          timing predictor (variant C)                  per-subject z-score stats, target
+    filter.json        ChainDesign.to_dict()                         scaler, steps' results, versions
+    masks.npz          per-subject principal masks + "__run__" (the mask the bundle uses)
+    metrics/*.csv      per-epoch metrics per step     checkpoints/*.pt  resumable step checkpoints
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gaitcast.errors import BundleError, ConfigError, DataError
+
+RUN_SCHEMA = 1
+RUN_MASK_KEY = "__run__"
+
+
+@dataclass
+class TrainedRun:
+    config: dict
+    channels: tuple[str, ...]
+    fs: float
+    spec: object                       # gaitcast.data.windows.WindowSpec
+    design: object                     # gaitcast.dsp.ChainDesign
+    stats: dict                        # subject -> (mean (C,), std (C,))
+    masks: dict                        # subject -> (bins, C)
+    model: object                      # torch module (eval mode)
+    timing: object | None              # TimingPredictor or None
+    target: str | None = None          # the fine-tuned subject, if any
+    mask: np.ndarray | None = None     # the run's mask (target's, or training average)
+    steps: dict = field(default_factory=dict)
+    path: Path | None = None
+
+    @property
+    def window_length(self) -> int:
+        return self.spec.samples(self.fs)[0]
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.stats_for(self.target)[0]
+
+    @property
+    def std(self) -> np.ndarray:
+        return self.stats_for(self.target)[1]
+
+    def stats_for(self, subject):
+        from gaitcast.training.pipeline import pooled_stats
+
+        if subject is not None and subject in self.stats:
+            return self.stats[subject]
+        return pooled_stats(self.stats)
+
+    def mask_for(self, subject):
+        if subject is not None and subject in self.masks:
+            return self.masks[subject]
+        if self.mask is not None:
+            return self.mask
+        return np.mean(np.stack(list(self.masks.values())), axis=0)
+
+    @property
+    def uses_filter(self) -> bool:
+        return bool(getattr(self.model, "activation_filter", False))
+
+    def export_modules(self):
+        """(timing module or None, main module) with the exporter's exact outputs (see models)."""
+        from gaitcast.training.models.proposed import GaitModelExport
+        from gaitcast.training.models.timing import TimingExport
+
+        return (TimingExport(self.timing).eval() if self.timing is not None else None,
+                GaitModelExport(self.model).eval())
+
+
+def _spec(cfg):
+    from gaitcast.data.windows import WindowSpec
+
+    d = cfg["data"]
+    return WindowSpec(float(d["window_s"]), float(d["stride_s"]), float(d["horizon_s"]))
+
+
+def _model_name(cfg) -> str:
+    n = cfg["model"]["name"].lower()
+    return "stcnn" if n == "baseline" else n
+
+
+def split_target(dataset, target: str, cfg: dict):
+    """(training recordings, target calibration recordings, target test recordings)."""
+    from gaitcast.training.pipeline import head
+
+    subjects = dataset.subjects()
+    if target not in subjects:
+        raise DataError(f"target subject {target!r} is not in the data; subjects: {subjects}")
+    if len(subjects) < 2:
+        raise DataError(f"only one subject ({subjects[0]}) in the data: training for a target needs at least "
+                        "one other subject to train on; add subjects or train without --target")
+    train = [r for r in dataset if r.subject != target]
+    tgt = [r for r in dataset if r.subject == target]
+    f = cfg["finetune"]
+    if len(tgt) == 1:
+        frac = float(f["calib_fraction"])
+        if not 0 < frac < 1:
+            raise ConfigError(f"finetune.calib_fraction must be in (0, 1), got {frac}")
+        return train, [head(tgt[0], frac)], tgt
+    k = int(f["calib_trials"])
+    if not 1 <= k < len(tgt):
+        raise ConfigError(f"finetune.calib_trials = {k}, but target {target} has {len(tgt)} recordings; "
+                          f"use 1..{len(tgt) - 1}")
+    return train, tgt[:k], tgt[k:]
+
+
+def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = None, out=None,
+                   resume: bool = False, progress: bool = True, log=None, target_mask=None) -> TrainedRun:
+    """Steps 1-3 on recordings: `train_recordings` (several subjects) for steps 1-2, the target's
+    `calib_recordings` (one subject; may be empty) for step 3 and for its stats and mask.
+    `target_mask` (bins, C) overrides the run's mask when the target brought no calibration data."""
+    import torch
+
+    from gaitcast.training import pipeline as P
+    from gaitcast.training.config import load_config, validate
+    from gaitcast.training.models import build_model
+    from gaitcast.training.models.adabn import adapt_batchnorm
+    from gaitcast.training.steps import epoch_batches, train_main, train_timing
+
+    cfg = config if config is not None else load_config()
+    validate(cfg)
+    log = log or (lambda msg: None)
+    train_recordings, calib_recordings = list(train_recordings), list(calib_recordings or ())
+    if not train_recordings:
+        raise DataError("no training recordings: training needs at least one subject besides the target")
+    channels, fs = P.check_compatible(train_recordings + calib_recordings)
+    csub = sorted({r.subject for r in calib_recordings})
+    if len(csub) > 1:
+        raise DataError(f"calibration recordings must come from one target subject, got {csub}")
+    target = csub[0] if csub else None
+    if target is not None and any(r.subject == target for r in train_recordings):
+        raise DataError(f"target subject {target} also appears in the training recordings; hold it out")
+    threads = int(cfg["optim"]["threads"])
+    if threads > 0:
+        torch.set_num_threads(threads)
+    spec = _spec(cfg)
+    L = spec.samples(fs)[0]
+    design = P.chain_design(cfg, fs)
+    d = cfg["data"]
+    out = Path(out) if out is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        from gaitcast.training.config import to_toml
+
+        (out / "config.toml").write_text(to_toml(cfg))
+
+    log(f"preprocessing {len(train_recordings)} training + {len(calib_recordings)} calibration recording(s)")
+    tr_items = [P.prepare(r, design) for r in train_recordings]
+    ca_items = [P.prepare(r, design) for r in calib_recordings]
+    stats = P.subject_stats(tr_items + ca_items, fs)
+    masks = P.subject_masks(tr_items + ca_items, fs, d["threshold"].lower(), int(d["mask_bins"]))
+    for it, r in zip(tr_items + ca_items, train_recordings + calib_recordings):
+        P.normalise(it, r, *stats[r.subject], design)
+    subjects = list(dict.fromkeys([r.subject for r in train_recordings + calib_recordings]))
+    masks_t = torch.from_numpy(np.stack([masks[s] for s in subjects]).astype(np.float32))
+    vf, cap = float(d["val_fraction"]), int(d["max_windows"])
+    train_ws = P.build_windowset(tr_items, spec, fs, subjects, "train", vf, cap)
+    val_ws = P.build_windowset(tr_items, spec, fs, subjects, "val", vf, cap)
+    if len(train_ws) < 2:
+        raise DataError(f"only {len(train_ws)} training window(s) with labels: recordings are too short for "
+                        f"{spec.window_s:g} s windows plus the validation split; use longer recordings or "
+                        "lower data.val_fraction")
+    name = _model_name(cfg)
+    torch.manual_seed(int(cfg["optim"]["seed"]))
+    model = build_model(name, len(channels), L, cfg["model"]["variant"])
+    steps: dict = {}
+    timing = None
+    if getattr(model, "activation_filter", False):
+        log("step 1: timing predictor")
+        timing, res = train_timing(train_ws, val_ws, cfg, out, resume, progress, log)
+        steps["timing"] = _res(res)
+    decouple = bool(getattr(model, "decouple", False))
+    t = train_ws.targets(decouple).astype(np.float64)
+    scaler = (t.mean(axis=0), np.maximum(t.std(axis=0), 1e-6))
+    with torch.no_grad():
+        model.target_mean.copy_(torch.from_numpy(scaler[0]))
+        model.target_std.copy_(torch.from_numpy(scaler[1]))
+    log(f"step 2: {name} ({cfg['model']['variant'] if name == 'proposed' else 'baseline'}) on "
+        f"{len(train_ws)} windows, validating on {len(val_ws)}")
+    steps["main"] = _res(train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out, resume,
+                                    progress, "main", log))
+    if out is not None:
+        torch.save(model.state_dict(), out / "model_offline.pt")
+    if ca_items and cfg["finetune"]["epochs"] > 0:
+        cal_tr = P.build_windowset(ca_items, spec, fs, subjects, "train", vf, cap)
+        cal_va = P.build_windowset(ca_items, spec, fs, subjects, "val", vf, cap)
+        if len(cal_tr) < 2:
+            cal_tr, cal_va = P.build_windowset(ca_items, spec, fs, subjects, "all", 0.0, cap), cal_va
+        if len(cal_tr) < 2:
+            raise DataError(f"target {target}: its calibration part has {len(cal_tr)} labelled window(s); "
+                            "step 3 needs a longer calibration recording (raise finetune.calib_fraction)")
+        if name == "adabn":
+            log(f"step 3: AdaBN statistics on {len(cal_tr) + len(cal_va)} calibration windows of {target}")
+            allw = P.build_windowset(ca_items, spec, fs, subjects, "all", 0.0, cap)
+            seen = adapt_batchnorm(model, (torch.from_numpy(allw.gather(i)) for i in
+                                           epoch_batches(len(allw), int(cfg["optim"]["batch_size"]), None, False)))
+            steps["finetune"] = {"adabn_windows": seen}
+        else:
+            log(f"step 3: fine-tuning on {len(cal_tr)} calibration windows of {target}")
+            steps["finetune"] = _res(train_main(model, cal_tr, cal_va, masks_t, scaler, cfg, timing, out,
+                                                resume, progress, "finetune", log))
+    model.eval()
+    run_mask = masks[target] if target in masks else (
+        np.asarray(target_mask, np.float64) if target_mask is not None else
+        np.mean(np.stack([masks[s] for s in subjects]), axis=0))
+    run = TrainedRun(cfg, channels, fs, spec, design, stats, masks, model, timing, target, run_mask, steps, out)
+    if out is not None:
+        save_run(run, out, data_fingerprint=fingerprint(train_recordings + calib_recordings))
+    return run
+
+
+def _res(r) -> dict:
+    return {"best_val": r.best_val, "best_epoch": r.best_epoch + 1, "epochs_run": r.epochs_run,
+            "stopped_early": r.stopped_early}
+
+
+def fingerprint(recordings) -> str:
+    h = hashlib.sha256()
+    for r in recordings:
+        h.update(r.key.encode())
+        h.update(np.ascontiguousarray(r.emg[:: max(1, r.emg.shape[0] // 4096)]).tobytes())
+        h.update(np.ascontiguousarray(r.angle[:: max(1, r.angle.size // 4096)]).tobytes())
+    return h.hexdigest()[:16]
+
+
+def save_run(run: TrainedRun, out, data_fingerprint: str = "") -> None:
+    import torch
+
+    import gaitcast
+    from gaitcast.training.config import to_toml
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(to_toml(run.config))
+    torch.save(run.model.state_dict(), out / "model.pt")
+    if run.timing is not None:
+        torch.save(run.timing.state_dict(), out / "timing.pt")
+    (out / "filter.json").write_text(json.dumps(run.design.to_dict(), indent=1) + "\n")
+    arrays = {f"subject:{s}": m for s, m in run.masks.items()}
+    if run.mask is not None:
+        arrays[RUN_MASK_KEY] = run.mask
+    np.savez(out / "masks.npz", **arrays)
+    L, S, H = run.spec.samples(run.fs)
+    meta = {
+        "schema": RUN_SCHEMA, "gaitcast_version": gaitcast.__version__,
+        "channels": list(run.channels), "fs": run.fs,
+        "window": {"window_s": run.spec.window_s, "stride_s": run.spec.stride_s, "horizon_s": run.spec.horizon_s,
+                   "length": L, "stride": S, "horizon": H},
+        "model": {"name": _model_name(run.config), "variant": str(run.config["model"]["variant"]),
+                  "decouple": bool(getattr(run.model, "decouple", False)),
+                  "predict_activation": bool(getattr(run.model, "predict_activation", False)),
+                  "activation_filter": run.uses_filter,
+                  "outputs": list(getattr(run.model, "outputs", ("angle",))),
+                  "target_mean": run.model.target_mean.tolist(), "target_std": run.model.target_std.tolist()},
+        "target": run.target,
+        "normalisation": {"subjects": {s: {"mean": m.tolist(), "std": sd.tolist()} for s, (m, sd) in run.stats.items()},
+                          "run": {"mean": run.mean.tolist(), "std": run.std.tolist()}},
+        "steps": run.steps, "data_fingerprint": data_fingerprint,
+    }
+    tmp = out / "run.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=1) + "\n")
+    os.replace(tmp, out / "run.json")
+
+
+def load_run(path) -> TrainedRun:
+    """Everything a later step needs from a finished run folder (models in eval mode)."""
+    import torch
+
+    from gaitcast.data.windows import WindowSpec
+    from gaitcast.dsp import ChainDesign
+    from gaitcast.training.config import load_config
+    from gaitcast.training.models import build_model
+    from gaitcast.training.models.timing import TimingPredictor
+
+    p = Path(path)
+    need = ["run.json", "config.toml", "model.pt", "filter.json", "masks.npz"]
+    missing = [n for n in need if not (p / n).is_file()]
+    if missing:
+        raise BundleError(f"{p} is not a finished run folder: missing {', '.join(missing)}; run "
+                          "`gaitcast train` to the end (or with --resume)")
+    meta = json.loads((p / "run.json").read_text())
+    if meta.get("schema") != RUN_SCHEMA:
+        raise BundleError(f"{p}/run.json has schema {meta.get('schema')}, this gaitcast reads {RUN_SCHEMA}")
+    cfg = load_config(p / "config.toml")
+    w = meta["window"]
+    spec = WindowSpec(w["window_s"], w["stride_s"], w["horizon_s"])
+    channels, fs = tuple(meta["channels"]), float(meta["fs"])
+    L = int(w["length"])
+    model = build_model(meta["model"]["name"], len(channels), L, meta["model"]["variant"])
+    model.load_state_dict(torch.load(p / "model.pt", weights_only=True))
+    model.eval()
+    timing = None
+    if (p / "timing.pt").is_file():
+        timing = TimingPredictor(len(channels), L)
+        timing.load_state_dict(torch.load(p / "timing.pt", weights_only=True))
+        timing.eval()
+    elif meta["model"]["activation_filter"]:
+        raise BundleError(f"{p}: the variant uses the activation filter but timing.pt is missing")
+    with np.load(p / "masks.npz") as z:
+        masks = {k.split(":", 1)[1]: z[k] for k in z.files if k.startswith("subject:")}
+        run_mask = z[RUN_MASK_KEY] if RUN_MASK_KEY in z.files else None
+    stats = {s: (np.asarray(v["mean"]), np.asarray(v["std"])) for s, v in meta["normalisation"]["subjects"].items()}
+    design = ChainDesign.from_dict(json.loads((p / "filter.json").read_text()))
+    return TrainedRun(cfg, channels, fs, spec, design, stats, masks, model, timing, meta.get("target"),
+                      run_mask, meta.get("steps", {}), p)
+
+
+def predict(run: TrainedRun, recording, starts=None, subject=None, batch: int = 256) -> dict:
+    """Per-window predictions for a recording. `starts`: window start samples (default: every stride,
+    windows fully inside the recording). Stats and mask: the recording's subject's from the run (or
+    `subject`'s), else the run's own. Returns arrays (N,): starts, label_index, angle, and for
+    decoupled models pattern, mu, sigma; phase_start, phase_end when the timing predictor is used."""
+    import torch
+
+    from gaitcast import dsp
+    from gaitcast.data.windows import window_starts, window_view
+    from gaitcast.training.masking import activation_filter, mask_slices
+
+    if tuple(recording.channels) != tuple(run.channels):
+        raise DataError(f"recording {recording.key} has channels {list(recording.channels)}; the model was "
+                        f"trained on {list(run.channels)} (same names, same order)")
+    if recording.emg_fs != run.fs:
+        raise DataError(f"recording {recording.key} is at {recording.emg_fs:g} Hz, the model at {run.fs:g} Hz")
+    L, S, H = run.spec.samples(run.fs)
+    n = recording.emg.shape[0]
+    starts = window_starts(n, run.fs, run.spec) if starts is None else np.asarray(starts, np.int64)
+    if starts.size and (starts.min() < 0 or starts.max() + L > n):
+        raise DataError(f"window starts must lie in [0, {n - L}] for {recording.key}")
+    who = subject or recording.subject
+    mean, std = run.stats_for(who)
+    z = dsp.preprocess(recording.emg, run.design, mean, std)
+    view = window_view(z, L)
+    mask = torch.from_numpy(np.asarray(run.mask_for(who), np.float32))[None]
+    res = {k: [] for k in ("angle", "pattern", "mu", "sigma", "phase_start", "phase_end")}
+    model, timing = run.model, run.timing
+    model.eval()
+    with torch.no_grad():
+        for i in range(0, starts.size, batch):
+            x = torch.from_numpy(np.ascontiguousarray(view[starts[i:i + batch]], dtype=np.float32))
+            if run.uses_filter and timing is not None:
+                ph = timing.phases(x).double()
+                sl = mask_slices(mask, np.zeros(x.shape[0], np.int64), ph[:, 0], ph[:, 1], L)
+                x = activation_filter(x, sl)
+                res["phase_start"].append(ph[:, 0].numpy())
+                res["phase_end"].append(ph[:, 1].numpy())
+            out = model.denormalise(model(x))
+            for k, v in out.items():
+                res[k].append(v.double().numpy())
+    pred = {k: np.concatenate(v) for k, v in res.items() if v}
+    pred["starts"] = starts
+    pred["label_index"] = starts + L - 1 + H
+    return pred

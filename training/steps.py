@@ -1,0 +1,188 @@
+"""The three training steps (paper Section II-C) and the losses (eqs. 5-9).
+
+Step 1, timing predictor: MSE between predicted and true (cos, sin) of the window's start and end
+phase (eq. 5, on the circle). Step 2, main model: L = L1 + L2 + alpha * L3 with L1 the pattern MSE,
+L2 the amplitude (mu, sigma) MSE and L3 the activation-prediction MSE (eqs. 6-9; without A, L1 is
+the angle MSE and there is no L2; without B, no L3). Training mask slices are cut at the true phases
+plus a uniform random perturbation (the paper's targeted augmentation); validation slices come from
+the trained timing predictor, never from labels. Step 3: fine-tuning on the target's calibration
+windows (lr 5e-4, 10 epochs), or for AdaBN, batch-norm statistics re-estimated on them.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from gaitcast.training.loop import StepSpec, fit
+from gaitcast.training.masking import activation_filter, mask_slices
+from gaitcast.training.models.timing import TimingPredictor, phases_to_circle
+
+EVAL_BATCH = 256
+
+
+def step_spec(cfg: dict, step: str) -> StepSpec:
+    o = cfg["optim"]
+    s = cfg[step]
+    lr = s.get("lr", o["lr"])
+    return StepSpec(step, int(s["epochs"]), int(s["patience"]), float(lr), tuple(o["betas"]),
+                    float(o["weight_decay"]), int(o["cosine_period"]), float(o["lr_min"]),
+                    int(o["seed"]) + {"timing": 0, "main": 1, "finetune": 2}[step])
+
+
+def epoch_batches(n: int, batch_size: int, rng, shuffle: bool = True):
+    """Index batches of one epoch; a last batch of 1 is merged (batch norm needs 2)."""
+    idx = rng.permutation(n) if shuffle else np.arange(n)
+    out = [idx[i:i + batch_size] for i in range(0, n, batch_size)]
+    if len(out) > 1 and out[-1].size < 2:
+        out[-2] = np.concatenate([out[-2], out.pop()])
+    return out
+
+
+class Batcher:
+    """Turns flat window indices of a WindowSet into model inputs and targets (torch tensors)."""
+
+    def __init__(self, ws, masks_t=None, decouple=True, scaler=None, use_filter=False, predict_mask=False,
+                 perturb: float = 0.0, phases=None):
+        self.ws, self.masks_t, self.decouple = ws, masks_t, decouple
+        self.use_filter, self.predict_mask, self.perturb = use_filter, predict_mask, perturb
+        self.phases = phases          # (N, 2) timing-predictor phases for the filter (validation/test)
+        t = ws.targets(decouple)
+        if scaler is not None:
+            t = (t - scaler[0]) / scaler[1]
+        self.targets = torch.from_numpy(t.astype(np.float32))
+        self._buf = None
+
+    def __call__(self, idx, rng=None) -> dict:
+        idx = np.asarray(idx)
+        ws = self.ws
+        if self._buf is None or self._buf.shape[0] < idx.size:
+            self._buf = np.empty((idx.size, ws.channels, ws.length), np.float32)
+        x = torch.from_numpy(ws.gather(idx, self._buf[: idx.size]))
+        batch = {"x": x, "y": self.targets[idx], "n": idx.size}
+        if self.use_filter or self.predict_mask:
+            subj = ws.subject[idx]
+            ps, pe = ws.phase_start[idx], ws.phase_end[idx]
+            true = mask_slices(self.masks_t, subj, ps, pe, ws.length) if self.predict_mask else None
+            if self.use_filter:
+                if self.phases is not None:
+                    fps, fpe = self.phases[idx, 0], self.phases[idx, 1]
+                elif self.perturb > 0 and rng is not None:
+                    fps = ps + rng.uniform(-self.perturb, self.perturb, idx.size)
+                    fpe = pe + rng.uniform(-self.perturb, self.perturb, idx.size)
+                else:
+                    fps, fpe = ps, pe
+                sl = true if (true is not None and fps is ps) else mask_slices(self.masks_t, subj, fps, fpe,
+                                                                               ws.length)
+                batch["x"] = activation_filter(x, sl)
+            if true is not None:
+                batch["mask"] = true
+        return batch
+
+
+def main_loss(alpha: float):
+    def loss_fn(model, batch):
+        out = model(batch["x"])
+        y = batch["y"]
+        comps = {}
+        if getattr(model, "decouple", False):
+            l1 = F.mse_loss(out["pattern"], y[:, :1])
+            l2 = F.mse_loss(out["amplitude"], y[:, 1:3])
+            loss = l1 + l2
+            comps.update(L1_pattern=l1.item(), L2_amplitude=l2.item())
+        else:
+            l1 = F.mse_loss(out["angle"], y)
+            loss = l1
+            comps["L1_angle"] = l1.item()
+        if "mask" in out and "mask" in batch:
+            l3 = F.mse_loss(out["mask"], batch["mask"])
+            loss = loss + alpha * l3
+            comps["L3_activation"] = l3.item()
+        return loss, comps
+    return loss_fn
+
+
+def timing_loss(model, batch):
+    loss = F.mse_loss(model(batch["x"]), batch["y"])
+    return loss, {}
+
+
+def mean_loss(model, loss_fn, batcher, n: int) -> float:
+    if n == 0:
+        return float("nan")
+    tot = 0.0
+    for idx in epoch_batches(n, EVAL_BATCH, None, shuffle=False):
+        loss, _ = loss_fn(model, batcher(idx))
+        tot += loss.item() * idx.size
+    return tot / n
+
+
+class _TimingBatcher:
+    def __init__(self, ws):
+        self.ws = ws
+        self.targets = phases_to_circle(torch.from_numpy(ws.phase_start), torch.from_numpy(ws.phase_end)).float()
+
+    def __call__(self, idx, rng=None):
+        idx = np.asarray(idx)
+        return {"x": torch.from_numpy(self.ws.gather(idx)), "y": self.targets[idx], "n": idx.size}
+
+
+def train_timing(train_ws, val_ws, cfg, out: Path | None, resume: bool, progress: bool, log=None):
+    """Step 1. Returns the trained TimingPredictor and its StepResult."""
+    torch.manual_seed(int(cfg["optim"]["seed"]))
+    model = TimingPredictor(train_ws.channels, train_ws.length)
+    tb, vb = _TimingBatcher(train_ws), _TimingBatcher(val_ws)
+    bs = int(cfg["optim"]["batch_size"])
+    res = fit(model, step_spec(cfg, "timing"),
+              lambda rng: epoch_batches(len(train_ws), bs, rng), tb,
+              lambda m: mean_loss(m, timing_loss, vb, len(val_ws)) if len(val_ws) else
+              mean_loss(m, timing_loss, tb, min(len(train_ws), 1024)),
+              timing_loss, checkpoint=_ck(out, "timing"), metrics_csv=_csv(out, "timing"),
+              resume=resume, progress=progress, log=log, tensorboard_dir=_tb(out))
+    return model, res
+
+
+@torch.no_grad()
+def predict_phases(timing, ws) -> np.ndarray:
+    """(N, 2) timing-predictor phases of every window of `ws`."""
+    timing.eval()
+    out = np.empty((len(ws), 2), np.float64)
+    for idx in epoch_batches(len(ws), EVAL_BATCH, None, shuffle=False):
+        out[idx] = timing.phases(torch.from_numpy(ws.gather(idx))).double().numpy()
+    return out
+
+
+def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path | None, resume: bool,
+               progress: bool, step: str = "main", log=None):
+    """Step 2 (step='main') or step 3 (step='finetune') for `model` in place."""
+    use_filter = bool(getattr(model, "activation_filter", False))
+    predict_mask = bool(getattr(model, "predict_activation", False))
+    decouple = bool(getattr(model, "decouple", False))
+    perturb = float(cfg["main"]["phase_perturbation"])
+    tb = Batcher(train_ws, masks_t, decouple, scaler, use_filter, predict_mask, perturb)
+    val_phases = predict_phases(timing, val_ws) if (use_filter and timing is not None and len(val_ws)) else None
+    vb = Batcher(val_ws, masks_t, decouple, scaler, use_filter, predict_mask, 0.0, val_phases)
+    loss_fn = main_loss(float(cfg["main"]["alpha"]))
+    bs = int(cfg["optim"]["batch_size"])
+    if len(val_ws):
+        val = lambda m: mean_loss(m, loss_fn, vb, len(val_ws))  # noqa: E731
+    else:  # calibration too short to hold out windows: select on the training loss
+        val = lambda m: mean_loss(m, loss_fn, tb, min(len(train_ws), 1024))  # noqa: E731
+    return fit(model, step_spec(cfg, step),
+               lambda rng: epoch_batches(len(train_ws), bs, rng), tb,
+               val, loss_fn, checkpoint=_ck(out, step), metrics_csv=_csv(out, step),
+               resume=resume, progress=progress, log=log, tensorboard_dir=_tb(out))
+
+
+def _ck(out, step):
+    return None if out is None else Path(out) / "checkpoints" / f"{step}.pt"
+
+
+def _csv(out, step):
+    return None if out is None else Path(out) / "metrics" / f"{step}.csv"
+
+
+def _tb(out):
+    return None if out is None else Path(out) / "tensorboard"
