@@ -33,5 +33,13 @@ if(GAITCAST_BUILD_TESTS)
   gaitcast_find_gtest()
 endif()
 
+if(GAITCAST_PYTHON)
+  # Found here, once, so that every subdirectory sees the imported Python3::Module target.
+  # Development.Module must come with the interpreter: GaitcastDependencies may have found the
+  # interpreter alone, and pybind11 would then lack python3_add_library.
+  find_package(Python3 COMPONENTS Interpreter Development.Module REQUIRED)
+  find_package(pybind11 CONFIG REQUIRED)
+endif()
+
 add_subdirectory(cpp)
 add_subdirectory(firmware_sim)

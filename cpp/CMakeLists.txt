@@ -26,10 +26,6 @@ if(GAITCAST_BUILD_EXAMPLES)
 endif()
 
 if(GAITCAST_PYTHON)
-  # Development.Module must be found together with the interpreter: GaitcastDependencies may have
-  # found the interpreter alone, and pybind11 then lacks python3_add_library.
-  find_package(Python3 COMPONENTS Interpreter Development.Module REQUIRED)
-  find_package(pybind11 CONFIG REQUIRED)
   pybind11_add_module(_core MODULE bindings/module.cpp bindings/dsp.cpp bindings/ort.cpp
                     bindings/runtime.cpp)
   target_link_libraries(_core PRIVATE gaitcast_core gaitcast_warnings)

@@ -38,7 +38,6 @@ endif()
 
 if(GAITCAST_PYTHON)
   set(PYBIND11_FINDPYTHON ON)
-  find_package(pybind11 CONFIG REQUIRED)
   pybind11_add_module(_firmware MODULE bindings.cpp)
   target_link_libraries(_firmware PRIVATE gaitcast_firmware gaitcast_warnings)
   install(TARGETS _firmware DESTINATION firmware_sim)
