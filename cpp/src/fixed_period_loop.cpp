@@ -126,6 +126,10 @@ void FixedPeriodLoop::cycle_once() {
 
 void FixedPeriodLoop::run(std::uint64_t cycles) {
   running_ = true;
+  // run() may be called on the caller's own thread: give its scheduling and memory locking back.
+  int old_policy = SCHED_OTHER;
+  sched_param old_param{};
+  ::pthread_getschedparam(::pthread_self(), &old_policy, &old_param);
   setup_realtime();
   const std::int64_t period = cfg_.period.count();
   std::int64_t deadline = mono_ns() + period;
@@ -147,6 +151,8 @@ void FixedPeriodLoop::run(std::uint64_t cycles) {
       deadline += missed * period;
     }
   }
+  if (stats_.realtime) ::pthread_setschedparam(::pthread_self(), old_policy, &old_param);
+  if (stats_.memory_locked) ::munlockall();
   running_ = false;
 }
 

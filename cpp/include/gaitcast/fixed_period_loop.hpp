@@ -72,7 +72,8 @@ class FixedPeriodLoop {
   FixedPeriodLoop(const FixedPeriodLoop&) = delete;
   FixedPeriodLoop& operator=(const FixedPeriodLoop&) = delete;
 
-  // Runs `cycles` cycles (0 = until stop()) on the calling thread.
+  // Runs `cycles` cycles (0 = until stop()) on the calling thread; its scheduling policy and memory
+  // locking are restored afterwards.
   void run(std::uint64_t cycles = 0);
   // Runs on a thread of its own until stop().
   void start();

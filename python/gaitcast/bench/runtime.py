@@ -47,7 +47,7 @@ def _make_bundle(tmp, C: int, fs: float):
     L, S = int(round(fs)), int(round(0.05 * fs))
     model = GaitModelExport(build_model("proposed", C, L, "A,B,C").eval()).eval()
     timing = TimingExport(TimingPredictor(C, L).eval()).eval()
-    design = dsp.design_chain(fs, band=(20.0, 500.0), order=8, notch_hz=50.0)
+    design = dsp.design_chain(fs, band=(20.0, min(500.0, 0.4 * fs)), order=8, notch_hz=50.0)
     bins = 100
     p = (np.arange(bins) + 0.5) / bins
     mask = np.clip(np.stack([np.sin(2 * np.pi * (p + k / C)) for k in range(C)], 1), 0, None) + 0.05
