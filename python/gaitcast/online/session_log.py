@@ -92,6 +92,22 @@ class SessionLogWriter:
             self._fh.flush()
             self._last_flush = now
 
+    def rewrite(self, rows) -> None:
+        """Replace session.csv with `rows` (dicts of COLUMNS), atomically: used once at the end to
+        add the device's apply times, which arrive in the device's own log."""
+        if not self.closed:
+            self._fh.close()
+        tmp = self.folder / (CSV_NAME + ".tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            for r in rows:
+                w.writerow([_cell(r.get(c)) for c in COLUMNS])
+        tmp.replace(self.folder / CSV_NAME)
+        self._fh = open(self.folder / CSV_NAME, "a", newline="")
+        self._csv = csv.writer(self._fh)
+        self.rows_written = len(rows)
+
     def event(self, kind: str, t_us: int, **detail) -> None:
         """A fault, stall or policy action, kept in session.json in time order."""
         self.meta["events"].append({"kind": kind, "t_us": int(t_us), **detail})

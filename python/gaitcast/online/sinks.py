@@ -34,25 +34,33 @@ def _kind(obj) -> str:
     return "other"
 
 
+def _host_time(t32: int, now: int) -> int:
+    """The link stamps replies with the host clock mod 2^32; unwrap against now (or use now)."""
+    from gaitcast.online.clock import unwrap32
+
+    return unwrap32(int(t32), now) if t32 else now
+
+
 class TargetSink:
     """A link to the exoskeleton (or to nothing, for `none`)."""
 
-    def __init__(self, spec: str, link=None, **link_options):
+    def __init__(self, spec: str, link=None, can_log=None, **link_options):
         self.spec = spec
         self._lock = threading.Lock()
         self._seq = 0
+        self.is_can = spec.startswith("can:")
         if link is not None:
             self.link = link
         elif spec == "none":
-            self.link = None
+            self.link = None      # nothing to talk to: no enable, no telemetry
         else:
-            try:
-                from gaitcast.link import open_link
-            except ImportError as exc:
-                raise SinkError(f"sink {spec!r}: the link package is not available ({exc}); use --sink "
-                                "none to run without a device") from exc
+            from gaitcast.link import open_link
+
             self.link = open_link(spec, **link_options)
-        self.is_can = spec.startswith("can:")
+        if can_log is not None and self.is_can:
+            from gaitcast.online.can_log import log_bus_traffic
+
+            log_bus_traffic(self.link, can_log)
 
     @property
     def has_device(self) -> bool:
@@ -94,18 +102,42 @@ class TargetSink:
         with self._lock:
             got = self.link.poll()
         t = now_us()
-        if got is None:
-            return []
-        if not isinstance(got, (list, tuple)):
-            got = [got]
-        return [Reply(_kind(o), t, o) for o in got]
+        return [Reply(_kind(o), _host_time(getattr(o, "t_host_rx_us", 0), t), o) for o in got or []]
 
-    def stats(self) -> dict:
+    def fileno(self) -> int | None:
+        """A descriptor that becomes readable when the device answers, so the telemetry thread
+        can sleep in select() (GIL released) instead of polling; None when there is none."""
+        link = self.link
+        if link is None:
+            return None
+        for get in (lambda: link.fileno(), lambda: link._fd,
+                    lambda: link.bus.serialPortOrig.fileno(), lambda: link.bus.fileno()):
+            try:
+                fd = get()
+            except Exception:
+                continue
+            if isinstance(fd, int) and fd >= 0:
+                return fd
+        return None
+
+    def errors(self) -> dict[str, int]:
+        """The link's error counters by kind (crc, frame, nack_<reason>, lost, timeout, io...)."""
         if self.link is None:
             return {}
         with self._lock:
-            s = self.link.stats() if callable(getattr(self.link, "stats", None)) else getattr(self.link, "stats", {})
-        return dict(s if isinstance(s, dict) else getattr(s, "__dict__", {}))
+            return dict(self.link.stats.errors)
+
+    def stats(self) -> dict:
+        """Flat numeric counters for the summary."""
+        if self.link is None:
+            return {}
+        with self._lock:
+            st = self.link.stats
+            out = {"sent": st.sent, "received": st.received}
+            out.update({f"error_{k}": v for k, v in st.errors.items()})
+            lat = st.latency_percentiles_ms()
+        out.update({f"latency_{k}_ms": v for k, v in lat.items() if v is not None})
+        return out
 
     def close(self) -> None:
         if self.link is not None:

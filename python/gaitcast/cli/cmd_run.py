@@ -1,0 +1,99 @@
+"""`gaitcast run --bundle B --source ... --sink ...`: the online job."""
+from __future__ import annotations
+
+import sys
+import time
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run a bundle online: sEMG source -> runtime loop -> exoskeleton",
+                       description="Stream sEMG from a source through the bundle's C++ runtime loop "
+                                   "(one prediction per stride, on a fixed period) and send every "
+                                   "target over the link; log predictions, telemetry and latencies. "
+                                   "Ctrl-C or SIGTERM: DISABLE, flush the log, print the summary.")
+    p.add_argument("--bundle", required=True, help="model bundle folder (gaitcast export)")
+    p.add_argument("--source", required=True,
+                   help="replay:PATH[?recording=SUBJECT/TRIAL&speed=F&start=S&duration=S&stall=AT:DUR"
+                        "&nan=AT:DUR] or lsl:NAME[?timeout=S]")
+    p.add_argument("--sink", default="none",
+                   help="uart:PORT[@BAUD], can:slcan:PORT, can:socketcan:CHANNEL, can:virtual or none")
+    p.add_argument("--duration", type=float, help="stop after S seconds of data")
+    p.add_argument("--log", help="session log folder (default runs/session-<time>)")
+    p.add_argument("--device-log", help="the simulator's --target-log CSV: adds device apply times")
+    p.add_argument("--report", action="store_true", help="also write report.md and figures into the log")
+    p.add_argument("--lsl-config", help="your own lsl_api.cfg instead of the loopback-only one")
+    p.add_argument("--link-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="option for the link (e.g. profile=cubemars_v3, motor_id=2)")
+    p.add_argument("--margin-ms", type=float, default=2.0,
+                   help="loop cycle offset after a stride's last block arrives (default 2 ms)")
+    p.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def _link_options(items) -> dict:
+    from gaitcast.errors import ConfigError
+
+    out = {}
+    for it in items:
+        k, sep, v = it.partition("=")
+        if not sep or not k:
+            raise ConfigError(f"--link-option {it!r}: write KEY=VALUE, e.g. profile=cubemars_v3")
+        try:
+            out[k] = int(v)
+        except ValueError:
+            try:
+                out[k] = float(v)
+            except ValueError:
+                out[k] = v
+    return out
+
+
+def print_summary(s: dict, out=sys.stdout) -> None:
+    def f(v, nd=2):
+        return "n/a" if v is None or v != v else f"{v:.{nd}f}"
+
+    print(f"session: {s['targets_sent']} targets sent, {s['telemetry_received']} telemetry, "
+          f"{s['targets_held']} held, {s['stale']} stale ({s.get('end_reason', '')})", file=out)
+    print(f"  end-to-end latency (arrival -> {s['e2e_ends_at']}): p50 {f(s['e2e_p50_ms'], 3)} ms, "
+          f"p99 {f(s['e2e_p99_ms'], 3)} ms, max {f(s['e2e_max_ms'], 3)} ms", file=out)
+    print(f"  lead time (horizon {s['horizon_ms']:g} ms - latency): p50 {f(s['lead_time_ms'])} ms, "
+          f"worst {f(s['lead_time_min_ms'])} ms", file=out)
+    print(f"  missed deadlines {s['missed_deadlines']}, send jitter |p99| "
+          f"{f(s['send_jitter_ms']['p99'], 3)} ms", file=out)
+    ev = {k[6:]: v for k, v in s["counters"].items() if k.startswith("event_")}
+    if ev:
+        print("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(ev.items())), file=out)
+
+
+def run(args) -> int:
+    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime)
+    from gaitcast.online.report import write_report
+    from gaitcast.online.session import OnlineSession
+    from gaitcast.online.sinks import TargetSink
+    from gaitcast.online.sources import open_source
+    from gaitcast.runtime import Runtime
+
+    rt = Runtime(args.bundle)
+    source = open_source(args.source, lsl_config=args.lsl_config)
+    log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
+    sink = None
+    try:
+        sink = TargetSink(args.sink, can_log=f"{log}/can.log", **_link_options(args.link_option))
+        session = OnlineSession(rt, source, sink, log, duration_s=args.duration,
+                                margin_ms=args.margin_ms, device_log=args.device_log,
+                                realtime_priority=0 if args.no_realtime else 80,
+                                progress=None if args.quiet else (lambda line: print(line, flush=True)),
+                                meta={"command": " ".join(sys.argv)})
+        print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "
+              f"{args.sink}; log {log}", flush=True)
+        s = session.run()
+    finally:
+        if sink is not None:
+            sink.close()
+        source.close()
+    print_summary(s)
+    if args.report:
+        write_report(log)
+        print(f"report: {log}/report.md")
+    return 0

@@ -1,0 +1,525 @@
+"""The online session: source -> runtime loop (C++, fixed 50 ms period) -> link -> telemetry.
+
+Three threads share the work so none of them blocks another:
+  main       reads the source, stamps each block's arrival, hands it to the loop's queue, and runs
+             the fault policy's clock (stalls, holds, re-enabling, duration, signals)
+  loop       the runtime's C++ fixed-period loop; for each prediction it calls `_on_prediction`,
+             which stamps "ready", sends the target and stamps "written"
+  telemetry  polls the link, matches each TELEMETRY to its target by sequence number, watches for a
+             silent or faulted device, and writes finished rows to the session log
+
+The loop's cycles are phased to the data: it is started one stride before the first full window,
+`margin_ms` after a block arrives, so each cycle runs just after the block that completes a stride
+boundary has arrived (a replay and the loop share the monotonic clock; an amplifier's clock drifts,
+and the `wait` stage in the report shows it).
+"""
+from __future__ import annotations
+
+import collections
+import gc
+import os
+import select
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+from gaitcast.online import policy as P
+from gaitcast.online.clock import now_us, unwrap32
+from gaitcast.online.device_log import merge_device_log, read_target_log
+from gaitcast.online.latency import latency_summary
+from gaitcast.online.session_log import SessionLogWriter
+from gaitcast.online.sources.base import check_against_bundle
+
+# Runtime flag bits (docs/bundle.md): any of these means the prediction is not from a clean window.
+_NOT_CLEAN = 4 | 8 | 16 | 32 | 64 | 128
+_HELD = 8
+_STATE_NAMES = {0: "IDLE", 1: "ACTIVE", 2: "SAFE", 3: "FAULT"}
+_FAULT_NAMES = {1: "watchdog", 2: "joint_clamp", 4: "rate_clamp", 8: "link_errors",
+                16: "over_temperature", 32: "tracking_error"}
+_REPORTED_FAULTS = 1 | 8 | 16 | 32   # clamp bits are routine, reported through counters
+
+
+class OnlineSession:
+    def __init__(self, runtime, source, sink, log_dir, duration_s: float | None = None,
+                 fault_policy: P.FaultPolicy | None = None, margin_ms: float = 2.0,
+                 realtime_priority: int = 80, progress=None, meta: dict | None = None,
+                 check_units: str | None = None, device_log=None):
+        self.rt, self.source, self.sink = runtime, source, sink
+        self.policy = fault_policy or P.FaultPolicy()
+        self.fs = float(runtime.fs)
+        man = runtime.manifest
+        check_against_bundle(source, runtime.channel_names, self.fs, check_units)
+        self.L, self.S = int(runtime.window_length), int(runtime.stride)
+        self.period_us = int(round(self.S / self.fs * 1e6))
+        self.horizon_ms = float(man["window"]["horizon"]) / self.fs * 1000.0
+        self.period_ms = self.period_us / 1000.0
+        self.duration_s, self.margin_ms, self.progress = duration_s, margin_ms, progress
+        self.device_log = device_log
+        self.realtime_priority = realtime_priority
+        truth = source.true_angle()
+        self._truth = None if truth is None else (np.asarray(truth[0], float), float(truth[1]))
+        self.log = SessionLogWriter(log_dir, {
+            "bundle": str(getattr(runtime, "bundle", "")), "source": source.name, "sink": sink.spec,
+            "channels": list(source.channels), "fs_hz": self.fs, "horizon_ms": self.horizon_ms,
+            "period_ms": self.period_ms, "policy": vars(self.policy), **(meta or {})})
+        self.state = P.WARMUP
+        self._lock = threading.RLock()          # state, pending, counters
+        self._log_lock = threading.Lock()
+        self._blocks = collections.deque()     # (end_index, t_arrival_us, t_handover_us)
+        self._pending: dict[int, dict] = {}
+        self.rows: list[dict] = []
+        self.counters = collections.Counter()
+        self._last_angle = None
+        self._last_sent_us = 0
+        self._last_reply_us = 0
+        self._t_first_send = 0
+        self._want_enable = False
+        self._hold_since = None
+        self._stop = threading.Event()
+        self._lost_probe_us = 0
+        self._crc_seen = 0
+        self._link_errors_seen: dict[str, int] = {}
+        self._device_faults_seen = 0
+
+    # ---- helpers -----------------------------------------------------------------------------
+
+    def event(self, kind: str, t_us: int | None = None, **detail) -> None:
+        self.counters[f"event_{kind}"] += 1
+        with self._log_lock:
+            self.log.event(kind, t_us if t_us is not None else now_us(), state=self.state, **detail)
+
+    def _true_at(self, t_s: float) -> float | None:
+        if self._truth is None:
+            return None
+        a, fs = self._truth
+        i = t_s * fs
+        if not (0 <= i <= a.size - 1):
+            return None
+        j = int(i)
+        f = i - j
+        return float(a[j] if f == 0 or j + 1 >= a.size else a[j] * (1 - f) + a[j + 1] * f)
+
+    def _finish(self, row: dict) -> None:
+        with self._log_lock:
+            self.log.row(**{k: v for k, v in row.items() if not k.startswith("_")})
+        self.rows.append(row)
+
+    def request_stop(self, *_args) -> None:
+        self._stop.set()
+
+    # ---- loop thread -------------------------------------------------------------------------
+
+    def _on_prediction(self, p) -> None:
+        t_ready = now_us()
+        s = int(p["sample_index"])
+        blocks = self._blocks
+        while len(blocks) > 1 and blocks[0][0] <= s:
+            blocks.popleft()
+        _, t_arr, t_hand = blocks[0] if blocks else (0, t_ready, t_ready)
+        flags = int(p["flags"])
+        angle = float(p["angle_deg"])
+        row = {"sample_index": s, "t_stream_s": s / self.fs, "angle_deg": angle,
+               "pattern": float(p["pattern"]), "mu": float(p["mu"]), "sigma": float(p["sigma"]),
+               "phase_start": float(p["phase_start"]), "phase_end": float(p["phase_end"]),
+               "flags": flags, "compute_us": int(p["total_ns"]) // 1000,
+               "true_deg": self._true_at(s / self.fs + self.horizon_ms / 1000.0),
+               "t_arrival_us": t_arr, "t_handover_us": t_hand, "t_ready_us": t_ready}
+        if flags & 16:
+            self.counters["predictions_nonfinite_input"] += 1
+        if flags & _HELD:
+            self.counters["predictions_held_by_runtime"] += 1
+        with self._lock:
+            if t_ready - t_arr > self.period_us:
+                row["action"] = "stale"
+                self.counters["stale"] += 1
+            elif self.state in (P.RUN, P.HOLD):
+                if self.state == P.HOLD:
+                    self.state = P.RUN
+                    self._hold_since = None
+                self._send(row, angle, flags)
+            else:
+                row["action"] = "safe"
+                if self.state == P.SAFE and not (flags & _NOT_CLEAN):
+                    self._want_enable = True     # the main thread re-enables; the loop never blocks
+        if row["action"] != "sent":
+            self._finish(row)
+
+    def _send(self, row: dict, angle: float, flags: int) -> None:
+        vel = 0.0 if self._last_angle is None else (angle - self._last_angle) / (self.period_us / 1e6)
+        t_emg = int(row["t_arrival_us"]) & 0xFFFFFFFF
+        row["_t_emg"] = t_emg
+        try:
+            seq, t_w = self.sink.send(angle, vel, t_emg, flags & 0xFF)
+        except Exception as exc:  # a broken port: the device is lost, the policy takes over
+            row["action"] = "safe"
+            self.state = P.LOST
+            self.event("send_failed", error=str(exc))
+            return
+        row.update(seq=seq, t_written_us=t_w, action=row.get("action") or "sent")
+        self._last_angle, self._last_sent_us = angle, t_w
+        self._t_first_send = self._t_first_send or t_w
+        self._pending[seq] = row
+        self.counters["targets_sent"] += 1
+
+    # ---- telemetry thread --------------------------------------------------------------------
+
+    def _telemetry_loop(self) -> None:
+        pol = self.policy
+        # Same reasoning as the reader: a thread that holds the GIL must not be preempted by the
+        # rest of the machine while the loop's sink waits for it.
+        if self.realtime_priority > 2 and hasattr(os, "sched_setscheduler"):
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority - 2))
+            except OSError:
+                pass
+        fd = self.sink.fileno()
+        while not self._tele_stop.is_set():
+            self.counters["telemetry_wakeups"] += 1
+            if fd is not None:
+                try:
+                    select.select([fd], [], [], 0.02)   # wakes on a reply; GIL released
+                except (OSError, ValueError):
+                    fd = None
+            else:
+                time.sleep(0.002)
+            try:
+                replies = self.sink.poll()
+            except Exception as exc:
+                replies = []
+                self.counters["poll_errors"] += 1
+                if self.counters["poll_errors"] == 1:
+                    self.event("poll_failed", error=str(exc))
+            for r in replies:
+                self._on_reply(r)
+            self._check_link_errors()
+            now = now_us()
+            done = []
+            with self._lock:
+                for seq, row in list(self._pending.items()):
+                    if now - row["t_written_us"] > pol.telemetry_wait_s * 1e6:
+                        done.append(self._pending.pop(seq))
+                        self.counters["telemetry_missing"] += 1
+                if (self.sink.has_device and self.state == P.RUN and self._last_sent_us
+                        and self._last_sent_us - max(self._last_reply_us, self._t_first_send)
+                        > pol.silent_s * 1e6):
+                    self.state = P.LOST
+                    self.event("device_silent", silent_ms=(now - max(self._last_reply_us,
+                                                                    self._t_first_send)) / 1000)
+                probe = self.state == P.LOST and now - self._lost_probe_us > pol.reconnect_s * 1e6
+            for row in done:
+                self._finish(row)
+            if probe:
+                self._lost_probe_us = now
+                self._probe_device()
+
+    def _check_link_errors(self) -> None:
+        """New CRC/frame errors or NACKs counted by the link since the last look."""
+        errs = self.sink.errors()
+        seen = self._link_errors_seen
+        for kind, n in errs.items():
+            new = n - seen.get(kind, 0)
+            if new <= 0:
+                continue
+            if kind == "nack_3":   # a target refused because the device is not ACTIVE
+                with self._lock:
+                    if self.state in (P.RUN, P.HOLD):
+                        self.state = P.SAFE
+                        self.event("safe_state", reason="device refused targets: not active (NACK 3)")
+            if self.counters[f"reported_{kind}"] < 20:   # the log keeps the first 20 of each kind
+                self.counters[f"reported_{kind}"] += 1
+                self.event("link_errors", kind=kind, new=new, total=n)
+        self._link_errors_seen = errs
+
+    def _probe_device(self) -> None:
+        try:
+            st = self.sink.get_status()
+        except Exception as exc:
+            self.counters["status_probe_failed"] += 1
+            if self.counters["status_probe_failed"] == 1:
+                self.event("status_probe_failed", error=str(exc))
+            return
+        if st is not None:
+            self._on_status(st, now_us())
+
+    def _on_status(self, st, t_us: int) -> None:
+        self._last_reply_us = t_us
+        crc = int(getattr(st, "rx_crc_errors", 0)) + int(getattr(st, "rx_frame_errors", 0))
+        if crc > self._crc_seen:
+            self.event("device_rx_errors", total=crc, new=crc - self._crc_seen)
+            self._crc_seen = crc
+        with self._lock:
+            if self.state == P.LOST:
+                self.state = P.SAFE
+                self.event("device_back", device_state=_STATE_NAMES.get(st.state, st.state))
+
+    def _on_reply(self, r) -> None:
+        kind, obj = r.kind, r.obj
+        if kind == "telemetry":
+            self._last_reply_us = r.t_host_us
+            with self._lock:
+                row = self._pending.pop(int(obj.seq), None)
+                if self.state == P.LOST:
+                    self.state = P.SAFE if obj.state != 1 else P.RUN
+                    self.event("device_back", device_state=_STATE_NAMES.get(obj.state, obj.state))
+            if row is None:
+                self.counters["telemetry_unmatched"] += 1
+            else:
+                if obj.t_rx_us is not None:
+                    row["t_rx_us"] = unwrap32(int(obj.t_rx_us), int(row["t_written_us"]))
+                row.update(t_reply_us=r.t_host_us, measured_deg=float(obj.angle_deg),
+                           measured_vel_dps=float(obj.velocity_dps), torque_nm=float(obj.torque_nm),
+                           device_state=int(obj.state), device_faults=int(obj.faults))
+                self.counters["telemetry_received"] += 1
+                self._finish(row)
+            self._check_device(int(obj.state), int(obj.faults))
+        elif kind == "status":
+            self._on_status(obj, r.t_host_us)
+            self._check_device(int(obj.state), int(obj.faults))
+
+    def _check_device(self, state: int, faults: int) -> None:
+        new = faults & ~self._device_faults_seen & _REPORTED_FAULTS
+        if new:
+            names = [n for b, n in _FAULT_NAMES.items() if new & b]
+            self.event("device_fault", faults=",".join(names), device_state=_STATE_NAMES.get(state, state))
+            if new & 1:
+                self.counters["watchdog_trips"] += 1
+        self._device_faults_seen = faults
+        if state in (2, 3):
+            with self._lock:
+                if self.state in (P.RUN, P.HOLD):
+                    self.state = P.SAFE
+                    self.event("safe_state", reason=f"device reports {_STATE_NAMES[state]}")
+
+    # ---- main thread -------------------------------------------------------------------------
+
+    def _enable(self, why: str) -> None:
+        try:
+            self.sink.enable()
+        except Exception as exc:
+            self.event("enable_failed", error=str(exc))
+            with self._lock:
+                self.state = P.LOST
+            return
+        with self._lock:
+            self.state = P.RUN
+            self._last_angle = None
+            self._want_enable = False
+            self._last_reply_us = max(self._last_reply_us, now_us())
+        self.counters["enables"] += 1
+        self.event("enabled", reason=why)
+
+    def _policy_tick(self, now: int, stalled: bool) -> None:
+        # Fast path without the lock: the reader must never queue behind the link's threads.
+        if not stalled and self.state != P.HOLD and not self._want_enable:
+            return
+        pol = self.policy
+        hold_row = None
+        with self._lock:
+            if self.state == P.RUN and stalled and now - self._last_sent_us > self.period_us:
+                self.state = P.HOLD
+                self._hold_since = now
+                self.event("hold", reason="source stalled")
+            if self.state == P.HOLD:
+                if now - self._hold_since > pol.hold_max_s * 1e6:
+                    self.state = P.SAFE
+                    self.event("safe_state", reason=f"source stalled for more than {pol.hold_max_s:g} s")
+                    disable = True
+                else:
+                    disable = False
+                    if now - self._last_sent_us >= self.period_us and self._last_angle is not None:
+                        hold_row = {"angle_deg": self._last_angle, "flags": _HELD, "action": "held"}
+                        self._send_hold(hold_row)
+            else:
+                disable = False
+            want = self._want_enable
+        if disable:
+            self._disable_quietly()
+        if want:
+            self._enable("clean prediction after a safe state")
+
+    def _send_hold(self, row: dict) -> None:
+        angle = row["angle_deg"]
+        t = now_us() & 0xFFFFFFFF
+        row["_t_emg"] = t
+        try:
+            seq, t_w = self.sink.send(angle, 0.0, t, _HELD)
+        except Exception as exc:
+            self.state = P.LOST
+            self.event("send_failed", error=str(exc))
+            return
+        row.update(seq=seq, t_written_us=t_w)
+        self._last_sent_us = t_w
+        self._pending[seq] = row
+        self.counters["targets_held"] += 1
+
+    def _disable_quietly(self) -> None:
+        try:
+            self.sink.disable()
+        except Exception as exc:
+            self.event("disable_failed", error=str(exc))
+
+    def _reader_realtime(self) -> str:
+        """Ask SCHED_FIFO (one below the loop's priority) for this reader thread: a reader woken
+        late hands a stride's last block over after the loop's cycle, which then waits a whole
+        period. Returns "" when granted, else why not."""
+        if self.realtime_priority <= 1 or not hasattr(os, "sched_setscheduler"):
+            return "not requested"
+        try:
+            self._old_sched = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority - 1))
+            return ""
+        except OSError as exc:
+            self._old_sched = None
+            return (f"SCHED_FIFO refused for the reader ({exc.strerror}); needs CAP_SYS_NICE or an "
+                    "rtprio limit: expect occasional late cycles under load")
+
+    def _reader_restore(self) -> None:
+        old = getattr(self, "_old_sched", None)
+        if old is not None:
+            try:
+                os.sched_setscheduler(0, old[0], old[1])
+            except OSError:
+                pass
+
+    def run(self) -> dict:
+        """Run until the source ends, `duration_s` passes, or a stop is requested (SIGINT/SIGTERM
+        when run on the main thread). Returns the summary (also in the log)."""
+        old_handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                old_handlers[sig] = signal.signal(sig, self.request_stop)
+        rt_note = self._reader_realtime()
+        self.counters["reader_realtime"] = int(rt_note == "")
+        if rt_note:
+            self.event("reader_not_realtime", note=rt_note)
+        old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(0.0005)   # the loop's sink waits for the GIL at most this long
+        # A cyclic-GC pass stops every Python thread for milliseconds; the session's rows hold no
+        # cycles, so collection is paused for the run (and the heap so far frozen out of it).
+        gc_was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6,
+                            realtime_priority=self.realtime_priority, lock_memory=False)
+        self._loop = loop
+        self._tele_stop = threading.Event()
+        tele = threading.Thread(target=self._telemetry_loop, name="gaitcast-telemetry", daemon=True)
+        tele.start()
+        started = False
+        t_first = None
+        last_data = None
+        stalled = False
+        last_progress = 0
+        end_reason = "source ended"
+        try:
+            while not self._stop.is_set():
+                blk = self.source.read(timeout_s=0.02)
+                now = now_us()
+                if blk is not None:
+                    acc = loop.push(blk.samples)
+                    t_hand = now_us()
+                    if acc < blk.samples.shape[0]:
+                        self.counters["queue_dropped_samples"] += blk.samples.shape[0] - acc
+                    self._blocks.append((blk.end_index, blk.t_arrival_us, t_hand))
+                    if stalled:
+                        self.event("source_resumed", gap_ms=(blk.t_arrival_us - last_data) / 1000)
+                        stalled = False
+                    last_data = blk.t_arrival_us
+                    t_first = t_first or blk.t_arrival_us
+                    if not started and blk.end_index >= self.L - self.S:
+                        time.sleep(self.margin_ms / 1000)
+                        loop.start()
+                        started = True
+                        self._enable("session start")
+                elif self.source.finished:
+                    break
+                if started and not stalled and last_data and now - last_data > self.policy.stall_s * 1e6:
+                    stalled = True
+                    self.counters["source_stalls"] += 1
+                    self.event("source_stall", no_data_ms=(now - last_data) / 1000)
+                if started:
+                    self._policy_tick(now, stalled)
+                if self.duration_s is not None and t_first and now - t_first > self.duration_s * 1e6:
+                    end_reason = "duration reached"
+                    break
+                if self.progress is not None and now - last_progress > 1e6:
+                    last_progress = now
+                    self.progress(self._progress_line(now, t_first))
+            else:
+                end_reason = "stopped by signal"
+        finally:
+            loop.stop()
+            self._disable_quietly()
+            with self._lock:
+                self.state = P.SAFE
+            t_end = now_us() + int(self.policy.telemetry_wait_s * 1e6)
+            while now_us() < t_end:
+                with self._lock:
+                    if not self._pending:
+                        break
+                time.sleep(0.005)
+            self._tele_stop.set()
+            tele.join(2.0)
+            with self._lock:
+                rest = list(self._pending.values())
+                self._pending.clear()
+            for row in rest:
+                self.counters["telemetry_missing"] += 1
+                self._finish(row)
+            sys.setswitchinterval(old_switch)
+            self._reader_restore()
+            gc.unfreeze()
+            if gc_was_enabled:
+                gc.enable()
+            for sig, h in old_handlers.items():
+                signal.signal(sig, h)
+        self.rows.sort(key=lambda r: (r.get("t_ready_us") or r.get("t_written_us") or 0))
+        if self.device_log is not None:
+            recs = read_target_log(self.device_log)
+            self.counters["device_log_matched"] = merge_device_log(self.rows, recs, by_seq=not self.sink.is_can)
+            with self._log_lock:
+                self.log.rewrite([{k: v for k, v in r.items() if not k.startswith("_")} for r in self.rows])
+        summary = self.summary(end_reason)
+        with self._log_lock:
+            self.log.meta["counters"] = summary["counters"]
+            self.log.close(summary)
+        return summary
+
+    def _progress_line(self, now: int, t_first) -> str:
+        el = (now - t_first) / 1e6 if t_first else 0.0
+        c = self.counters
+        return (f"  {el:6.1f} s  state {self.state:6s} targets {c['targets_sent']:5d}  telemetry "
+                f"{c['telemetry_received']:5d}  stale {c['stale']}  events "
+                f"{sum(v for k, v in c.items() if k.startswith('event_'))}")
+
+    def summary(self, end_reason: str = "") -> dict:
+        rows = sorted(self.rows, key=lambda r: (r.get("t_ready_us") or r.get("t_written_us") or 0))
+        cols = {k: np.array([r.get(k) if r.get(k) is not None else np.nan for r in rows], dtype=float)
+                for k in ("t_arrival_us", "t_handover_us", "t_ready_us", "t_written_us", "t_rx_us",
+                          "t_apply_us", "t_reply_us", "compute_us")}
+        cols["action"] = np.array([r.get("action") for r in rows], dtype=object)
+        loop_stats = self._loop.stats() if hasattr(self, "_loop") else {}
+        missed_cycles = int(loop_stats.get("missed_cycles", 0))
+        lat = latency_summary(cols, self.horizon_ms, self.period_ms, skipped_boundaries=missed_cycles)
+        counters = dict(self.counters)
+        counters["skipped_boundaries"] = missed_cycles
+        counters.update({f"runtime_{k}": v for k, v in self.rt.counters().items()
+                         if not isinstance(v, (list, tuple))})
+        try:
+            counters.update({f"link_{k}": v for k, v in self.sink.stats().items()
+                             if isinstance(v, (int, float))})
+        except Exception:
+            pass
+        return {
+            **lat, "end_reason": end_reason,
+            "targets_sent": int(self.counters["targets_sent"]),
+            "targets_held": int(self.counters["targets_held"]),
+            "telemetry_received": int(self.counters["telemetry_received"]),
+            "stale": int(self.counters["stale"]),
+            "loop": {k: v for k, v in loop_stats.items() if isinstance(v, (int, float, str, bool))},
+            "counters": counters,
+        }
