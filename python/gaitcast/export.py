@@ -50,7 +50,7 @@ def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, h
                  mean, std, model_onnx: bytes, decoupled: bool, activation_filter: bool,
                  timing_onnx: bytes | None = None, mask=None, safety: dict | None = None,
                  quality: dict | None = None, provenance: dict | None = None,
-                 overwrite: bool = False) -> Path:
+                 overwrite: bool = False, quantization: str | None = None) -> Path:
     """Write a bundle folder atomically (a temporary folder renamed into place: never half-written)."""
     out = Path(out)
     channels = [str(c) for c in channels]
@@ -84,6 +84,7 @@ def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, h
             "timing": _model_entry("timing.onnx", timing_onnx, ["phase"]) if timing_onnx is not None else None,
             "model": _model_entry("model.onnx", model_onnx, model_outputs),
         },
+        "quantization": quantization,
         "output": {
             "quantity": "knee flexion angle (flexion positive)", "units": "deg",
             "horizon_s": horizon / fs,
@@ -237,10 +238,34 @@ def _random_windows(n: int, channels: int, length: int, seed: int = 0) -> np.nda
     return (np.abs(rng.standard_normal((n, channels, length))) - 0.8).astype(np.float32)
 
 
+def quantize_int8(onnx_bytes: bytes) -> bytes:
+    """Dynamic int8 quantisation of the MatMul/Gemm weights (per output channel; activations are
+    quantised per hop at run time). The Table I heads' first layers hold ~97 % of the weights and the
+    hop is memory-bound on them, so this is where the latency goes (docs/bundle.md, "int8")."""
+    import logging
+
+    import onnx
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    with tempfile.TemporaryDirectory() as d:
+        src, dst = Path(d) / "fp32.onnx", Path(d) / "int8.onnx"
+        src.write_bytes(onnx_bytes)
+        level = logging.getLogger().level
+        logging.getLogger().setLevel(logging.ERROR)  # its "consider pre-processing" notice
+        try:
+            quantize_dynamic(str(src), str(dst), weight_type=QuantType.QInt8, per_channel=True,
+                             op_types_to_quantize=["MatMul", "Gemm"])
+        finally:
+            logging.getLogger().setLevel(level)
+        data = dst.read_bytes()
+    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
+    return data
+
+
 def export_models(out, *, model, channels, fs: float, window_length: int, stride: int, horizon: int,
                   design, mean, std, decoupled: bool, activation_filter: bool, timing=None, mask=None,
                   real_windows=None, safety=None, quality=None, provenance=None, overwrite=False,
-                  n_random: int = 8) -> dict:
+                  n_random: int = 8, int8: bool = False) -> dict:
     """Trace `timing` ((1, C, L) -> phase (1, 2)) and `model` ((1, C, L) -> pattern, amplitude | angle)
     to ONNX, check ONNX Runtime against torch on random windows and on `real_windows` (N, C, L)
     (already mask-filtered windows are not needed: the model is checked on whatever it is given),
@@ -261,10 +286,23 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
     bad = {k: v for k, v in parity.items() if not v <= PARITY_TOL}
     if bad:
         raise BundleError(f"ONNX Runtime and torch disagree beyond {PARITY_TOL:g}: {bad}; the export is not written")
+    quant = None
+    if int8:
+        # The float32 export passed the gate above; the int8 one is an approximation of it, so its
+        # deviation from torch is measured and recorded, not gated.
+        model_bytes = quantize_int8(model_bytes)
+        timing_bytes = quantize_int8(timing_bytes) if timing_bytes is not None else None
+        quant = {"scheme": "int8 dynamic: MatMul/Gemm weights per output channel, activations per hop"}
+        for kind, w in checks.items():
+            quant[f"model_{kind}_max_abs_vs_torch"] = onnx_vs_torch(model, model_bytes, w)
+            if timing_bytes is not None:
+                quant[f"timing_{kind}_max_abs_vs_torch"] = onnx_vs_torch(timing, timing_bytes, w)
+        parity["int8"] = quant
     write_bundle(out, channels=channels, fs=fs, window_length=L, stride=stride, horizon=horizon, design=design,
                  mean=mean, std=std, model_onnx=model_bytes, timing_onnx=timing_bytes, mask=mask,
                  decoupled=decoupled, activation_filter=activation_filter, safety=safety, quality=quality,
-                 provenance={**(provenance or {}), "parity": parity}, overwrite=overwrite)
+                 provenance={**(provenance or {}), "parity": parity}, overwrite=overwrite,
+                 quantization=quant["scheme"] if quant else None)
     return parity
 
 
@@ -290,7 +328,7 @@ def _field(obj, *names, required=True):
     return None
 
 
-def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw=None) -> dict:
+def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw=None, int8: bool = False) -> dict:
     """Export a run trained by gaitcast.training (load_run) to a bundle; see export_models.
     data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check (default: none
     beyond what the run provides)."""
@@ -328,4 +366,4 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
                          stride=S, horizon=H, design=design, mean=mean, std=std, decoupled=decoupled,
                          activation_filter=use_filter, mask=mask if use_filter else None, real_windows=real,
                          safety=safety, quality=quality, provenance=json.loads(json.dumps(prov, default=str)),
-                         overwrite=overwrite)
+                         overwrite=overwrite, int8=int8)

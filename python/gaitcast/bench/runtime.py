@@ -23,6 +23,8 @@ def register(sub) -> None:
     p.add_argument("--channels", type=int, default=8)
     p.add_argument("--fs", type=float, default=1200.0, help="sampling rate, Hz (window = 1 s = fs samples)")
     p.add_argument("--bundle", help="measure this bundle instead of the generated 8 x 1200 models")
+    p.add_argument("--int8", action="store_true",
+                   help="also export an int8-quantised bundle of the same models and measure it side by side")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -33,7 +35,7 @@ def _pct(a, q):
     return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
 
 
-def _make_bundle(tmp, C: int, fs: float):
+def _make_bundle(tmp, C: int, fs: float, int8: bool = False):
     import numpy as np
     import torch
 
@@ -54,7 +56,8 @@ def _make_bundle(tmp, C: int, fs: float):
     names = ["RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL"][:C] + [f"CH{i}" for i in range(8, C)]
     export_models(tmp, model=model, timing=timing, channels=names, fs=fs, window_length=L, stride=S, horizon=S,
                   design=design, mean=np.full(C, 1e-5), std=np.full(C, 1e-5), decoupled=True,
-                  activation_filter=True, mask=mask, provenance={"run": "bench: random init"}, overwrite=True)
+                  activation_filter=True, mask=mask, provenance={"run": "bench: random init"}, overwrite=True,
+                  int8=int8)
     return model, timing
 
 
@@ -106,6 +109,28 @@ def _python_hops(man, raw, run_timing, run_model, hops: int):
     return times[5:]
 
 
+def _cpp_hops(bundle, raw, hops: int):
+    """C++ runtime fed one stride per call, like the loop; stage times are measured inside C++."""
+    import numpy as np
+
+    from gaitcast.runtime import Runtime
+
+    rt = Runtime(bundle)
+    L, S = rt.window_length, rt.stride
+    rt.process(raw[:L + 10 * S])  # warm-up: first window + 10 hops
+    call_ns, pos, recs = [], L + 10 * S, []
+    while len(recs) < hops:
+        if pos + S > len(raw):
+            pos = 0
+        t0 = time.perf_counter_ns()
+        out = rt.process(raw[pos:pos + S])
+        call_ns.append(time.perf_counter_ns() - t0)
+        if len(out):
+            recs.append(out)
+        pos += S
+    return np.concatenate(recs)[:hops], call_ns
+
+
 def run(args) -> int:
     import json
     import tempfile
@@ -115,8 +140,6 @@ def run(args) -> int:
 
     import gaitcast  # noqa: F401  (telemetry off before onnxruntime loads)
     from gaitcast.errors import ConfigError
-    from gaitcast.runtime import Runtime
-
     if args.hops < 1 or args.ref_hops < 1:
         raise ConfigError("--hops and --ref-hops must be >= 1")
     pin_one_core()
@@ -128,26 +151,15 @@ def run(args) -> int:
         bundle = Path(tmp.name) / "bundle"
         print(f"bench runtime: exporting randomly initialised {args.channels} x {int(round(args.fs))} models ...", flush=True)
         model, timing = _make_bundle(bundle, args.channels, args.fs)
+        if args.int8:
+            _make_bundle(Path(tmp.name) / "int8", args.channels, args.fs, int8=True)
     man = json.loads((bundle / "manifest.json").read_text())
     C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
     raw = _raw(C, float(man["fs_hz"]))
 
-    # --- C++ runtime: one stride per call, like the loop; stage times measured inside C++.
-    rt = Runtime(bundle)
-    rt.process(raw[:L + 10 * S])  # warm-up: first window + 10 hops
-    rt.reset_histograms()
-    call_ns, pos, recs = [], L + 10 * S, []
-    while len(recs) < args.hops:
-        if pos + S > len(raw):
-            pos = 0
-        t0 = time.perf_counter_ns()
-        out = rt.process(raw[pos:pos + S])
-        call_ns.append(time.perf_counter_ns() - t0)
-        if len(out):
-            recs.append(out)
-        pos += S
-    recs = np.concatenate(recs)[:args.hops]
+    recs, call_ns = _cpp_hops(bundle, raw, args.hops)
     cpp = {s: recs[f"{s}_ns"] / 1e6 for s in STAGES}
+    rt = None
 
     # --- references, same process, same models, one thread.
     import onnxruntime as ort
@@ -172,7 +184,7 @@ def run(args) -> int:
     hop50, hop99, hop999, hopmax = (_pct(cpp["total"], q) for q in (50, 99, 99.9, 100))
     ort50 = _pct(ort_ns, 50) / 1e6
     print(f"\ngaitcast bench runtime: {C} x {L} window, stride {S}, {len(recs)} hops, one core "
-          f"(ONNX Runtime {rt._impl and ort.__version__}, one intra-op thread)")
+          f"(ONNX Runtime {ort.__version__}, one intra-op thread)")
     print(f"{'stage':<10}{'p50 ms':>10}{'p99 ms':>10}{'p99.9 ms':>10}{'max ms':>10}")
     for s in STAGES:
         a = cpp[s]
@@ -197,6 +209,20 @@ def run(args) -> int:
     else:
         figures.update(torch_hop_p50_ms=None, speedup_vs_torch=None)
         print("PyTorch eager: not measured (--bundle holds no torch modules)")
+    if args.int8 and model is not None:
+        from gaitcast.predict import runtime_predict
+
+        q, _ = _cpp_hops(Path(tmp.name) / "int8", raw, args.hops)
+        q50, q99, qmax = (_pct(q["total_ns"] / 1e6, p) for p in (50, 99, 100))
+        a32 = runtime_predict(bundle, raw)["raw_angle_deg"]
+        a8 = runtime_predict(Path(tmp.name) / "int8", raw)["raw_angle_deg"]
+        dev = np.abs(a8.astype(float) - a32)
+        figures["int8"] = {"hop_p50_ms": q50, "hop_p99_ms": q99, "hop_max_ms": qmax, "gain_p50": hop50 / q50,
+                           "angle_dev_vs_fp32_max_deg": float(dev.max()), "angle_dev_vs_fp32_mean_deg": float(dev.mean()),
+                           "note": "random weights: the deviation is not an accuracy figure; dRMSE needs a trained run"}
+        print(f"int8 bundle (same models): hop p50 {q50:.3f} ms, p99 {q99:.3f} ms, max {qmax:.3f} ms -> "
+              f"{hop50 / q50:.2f}x the float32 runtime at p50; angle deviation from float32 over the recording: "
+              f"max {dev.max():.3f} deg, mean {dev.mean():.3f} deg (random weights)")
     goals = [("p50 <= 1.0 ms", hop50 <= 1.0), ("p99 <= 1.5 ms", hop99 <= 1.5)]
     if figures["speedup_vs_torch"] is not None:
         goals.append(("speedup vs torch >= 2.5x", figures["speedup_vs_torch"] >= 2.5))

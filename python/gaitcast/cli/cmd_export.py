@@ -14,6 +14,8 @@ def register(sub) -> None:
     p.add_argument("--max-angle", type=float, help="joint limit, deg (default 120)")
     p.add_argument("--max-rate", type=float, help="rate limit, deg/s (default 800; 0 = off)")
     p.add_argument("--saturation", type=float, help="raw |value| at or above which a sample is saturated (default: off)")
+    p.add_argument("--int8", action="store_true",
+                   help="quantise the models' weights to int8 (faster hop; its deviation from torch is recorded)")
     p.set_defaults(func=run)
 
 
@@ -29,7 +31,10 @@ def run(args) -> int:
 
         ds = load_dataset(args.data)
         raw = ds.recordings[0].emg
-    parity = export_run(args.run, args.out, safety=safety, quality=quality, overwrite=args.force, data_raw=raw)
+    parity = export_run(args.run, args.out, safety=safety, quality=quality, overwrite=args.force, data_raw=raw,
+                        int8=args.int8)
     print(f"gaitcast export: wrote {args.out} (ONNX Runtime vs torch: "
-          + ", ".join(f"{k} {v:.2e}" for k, v in parity.items()) + ")")
+          + ", ".join(f"{k} {v:.2e}" for k, v in parity.items() if not isinstance(v, dict)) + ")")
+    if "int8" in parity:
+        print("  int8: " + ", ".join(f"{k} {v:.2e}" for k, v in parity["int8"].items() if not isinstance(v, str)))
     return 0
