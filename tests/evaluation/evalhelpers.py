@@ -18,3 +18,17 @@ def ridge_interrupted_on_s02(task):
     if os.environ.get("GAITCAST_TEST_INTERRUPT") and "S02" not in {r.subject for r in task.train}:
         raise KeyboardInterrupt
     return fit_ridge(task)
+
+
+def ridge_blocking_on_s02(task):
+    """Blocks while the S02 fold trains when GAITCAST_TEST_BLOCK names a file that does not exist:
+    the test kills the process there, as a lab's job is killed mid-unit."""
+    import time
+    from pathlib import Path
+
+    flag = os.environ.get("GAITCAST_TEST_BLOCK")
+    if flag and "S02" not in {r.subject for r in task.train}:
+        Path(flag + ".reached").write_text("1")
+        while not Path(flag).exists():
+            time.sleep(0.05)
+    return fit_ridge(task)

@@ -123,3 +123,36 @@ def test_local_pool_and_dask_give_the_serial_results(multi_trial, tmp_path):
             assert (a["model"], a["target_trials"]) == (b["model"], b["target_trials"])
             for subj in a["per_subject"]:
                 assert b["per_subject"][subj]["rmse"] == pytest.approx(a["per_subject"][subj]["rmse"], rel=1e-9)
+
+
+def test_killed_process_is_resumed(multi_trial, tmp_path, helpers_on_path):
+    """SIGKILL in the middle of a unit (no chance to clean up), then the same command again."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    _, path = multi_trial
+    out = tmp_path / "exp"
+    flag = tmp_path / "go"
+    cmd = [sys.executable, "-m", "gaitcast", "evaluate", "--data", str(path), "--out", str(out), "--models",
+           "evalhelpers:ridge_blocking_on_s02", "--target-trials", "1", "--backend", "serial", "--quiet"]
+    env = dict(os.environ, GAITCAST_TEST_BLOCK=str(flag))
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 90
+    while not (tmp_path / "go.reached").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    first = statuses(out)
+    model = "evalhelpers:ridge_blocking_on_s02"
+    assert first[(model, "S01")]["state"] == "done" and first[(model, "S02")]["state"] == "running"
+    flag.write_text("go")
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "1 skipped (finished before), 2 run" in r.stdout
+    second = statuses(out)
+    assert second[(model, "S01")] == first[(model, "S01")]
+    assert second[(model, "S02")]["attempts"] == 2 and second[(model, "S03")]["state"] == "done"

@@ -35,11 +35,12 @@ def build(units: list[dict], store: Store, header: dict) -> tuple[dict, list[dic
     for key, us in groups.items():
         model, variant, k, thr, seed = key
         by_subject: dict = {}
-        n_done, sources = 0, set()
+        n_done, n_failed, sources = 0, 0, set()
         for u in us:
             st = store.state(u["hash"])
             if st != "done":
                 if st == "failed":
+                    n_failed += 1
                     failed.append({"hash": u["hash"], "model": model, "variant": variant, "target_trials": k,
                                    "threshold": thr, "seed": seed, "fold": u["fold"],
                                    "error": (store.status(u["hash"]) or {}).get("error")})
@@ -67,7 +68,8 @@ def build(units: list[dict], store: Store, header: dict) -> tuple[dict, list[dic
                                    for name in ("rmse", "nrmse", "r2", "mae")} for sp in speeds}
             per_subject[s] = d
         c = {"model": model, "variant": variant, "target_trials": k, "threshold": thr, "seed": seed,
-             "n_folds": len(us), "n_done": n_done, "n_failed": len(us) - n_done,
+             "n_folds": len(us), "n_done": n_done, "n_failed": n_failed,
+             "n_pending": len(us) - n_done - n_failed,
              "mask_source": sorted(sources)[0] if len(sources) == 1 else (sorted(sources) or None)}
         for name in SCALARS:
             vals = [d.get(name) for d in per_subject.values()]

@@ -359,6 +359,10 @@ def notes(v: View) -> list[str]:
         out.append(f"One recording per subject: the target's calibration part is the first "
                    f"{p.get('calib_fraction', 0.3):.0%} of its recording, cut into 3 equal pseudo-trials "
                    "(k of them used); every k tests the same stretch after a gap of one window + horizon.")
+    pending = sum(c.get("n_pending", 0) for c in r.get("cells", []))
+    if pending:
+        out.append(f"{pending} unit(s) have not finished (the run was stopped before them): their cells "
+                   "average fewer subjects; re-run the same command to complete them.")
     failed = r.get("failed") or []
     if failed:
         out.append(f"{len(failed)} unit(s) failed and are missing from the tables (results.json 'failed').")
