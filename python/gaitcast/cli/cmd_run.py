@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 
 def register(sub) -> None:
@@ -77,6 +78,7 @@ def run(args) -> int:
     rt = Runtime(args.bundle)
     source = open_source(args.source, lsl_config=args.lsl_config)
     log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
+    Path(log).mkdir(parents=True, exist_ok=True)
     sink = None
     try:
         sink = TargetSink(args.sink, can_log=f"{log}/can.log", **_link_options(args.link_option))

@@ -16,7 +16,8 @@ Documented in docs/online.md ("Faults and the safety policy"); the numbers are t
 |                                |                                              | every `reconnect_s`; when it answers,    |
 |                                |                                              | re-enable on the next clean prediction   |
 | CRC / frame errors             | the link's counters and the device's STATUS  | counted and reported; the frames are     |
-|                                |                                              | dropped by the decoders                  |
+|                                | (asked every `status_every_s`)               | dropped by the decoders; the targets     |
+|                                |                                              | they carried get no telemetry            |
 | device watchdog / SAFE / FAULT | TELEMETRY state and fault bits, NACK 3       | SAFE host-side: no targets until the next|
 |                                |                                              | clean prediction, then CLEAR_FAULTS +    |
 |                                |                                              | ENABLE (the device rate-limits from its  |
@@ -40,6 +41,7 @@ class FaultPolicy:
     silent_s: float = 0.3       # no device reply while sending targets
     reconnect_s: float = 0.5    # STATUS probe interval while the device is lost
     telemetry_wait_s: float = 0.5   # a target's reply later than this is logged without one
+    status_every_s: float = 1.0     # GET_STATUS while running: the device's own error counters
 
 
 # Host-side session states.

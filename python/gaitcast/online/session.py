@@ -177,43 +177,61 @@ class OnlineSession:
                 pass
         fd = self.sink.fileno()
         while not self._tele_stop.is_set():
-            self.counters["telemetry_wakeups"] += 1
-            if fd is not None:
-                try:
-                    select.select([fd], [], [], 0.02)   # wakes on a reply; GIL released
-                except (OSError, ValueError):
-                    fd = None
-            else:
-                time.sleep(0.002)
             try:
-                replies = self.sink.poll()
-            except Exception as exc:
-                replies = []
-                self.counters["poll_errors"] += 1
-                if self.counters["poll_errors"] == 1:
-                    self.event("poll_failed", error=str(exc))
-            for r in replies:
-                self._on_reply(r)
-            self._check_link_errors()
-            now = now_us()
-            done = []
-            with self._lock:
-                for seq, row in list(self._pending.items()):
-                    if now - row["t_written_us"] > pol.telemetry_wait_s * 1e6:
-                        done.append(self._pending.pop(seq))
-                        self.counters["telemetry_missing"] += 1
-                if (self.sink.has_device and self.state == P.RUN and self._last_sent_us
-                        and self._last_sent_us - max(self._last_reply_us, self._t_first_send)
-                        > pol.silent_s * 1e6):
-                    self.state = P.LOST
-                    self.event("device_silent", silent_ms=(now - max(self._last_reply_us,
-                                                                    self._t_first_send)) / 1000)
-                probe = self.state == P.LOST and now - self._lost_probe_us > pol.reconnect_s * 1e6
-            for row in done:
-                self._finish(row)
-            if probe:
-                self._lost_probe_us = now
-                self._probe_device()
+                fd = self._telemetry_step(fd, pol)
+            except Exception as exc:  # this thread must outlive any bad reply; count and go on
+                self.counters["telemetry_thread_errors"] += 1
+                if self.counters["telemetry_thread_errors"] <= 3:
+                    self.event("telemetry_error", error=repr(exc))
+                time.sleep(0.01)
+
+    def _telemetry_step(self, fd, pol):
+        """One wake-up of the telemetry thread: read replies, time out, watch the device."""
+        self.counters["telemetry_wakeups"] += 1
+        if fd is not None:
+            try:
+                select.select([fd], [], [], 0.02)   # wakes on a reply; GIL released
+            except (OSError, ValueError):
+                fd = None
+        else:
+            time.sleep(0.002)
+        try:
+            replies = self.sink.poll()
+        except Exception as exc:
+            replies = []
+            self.counters["poll_errors"] += 1
+            if self.counters["poll_errors"] == 1:
+                self.event("poll_failed", error=str(exc))
+        for r in replies:
+            self._on_reply(r)
+        self._check_link_errors()
+        now = now_us()
+        done = []
+        with self._lock:
+            for seq, row in list(self._pending.items()):
+                if now - row["t_written_us"] > pol.telemetry_wait_s * 1e6:
+                    done.append(self._pending.pop(seq))
+                    self.counters["telemetry_missing"] += 1
+            if (self.sink.has_device and self.state == P.RUN and self._last_sent_us
+                    and self._last_sent_us - max(self._last_reply_us, self._t_first_send)
+                    > pol.silent_s * 1e6):
+                self.state = P.LOST
+                self.event("device_silent", silent_ms=(now - max(self._last_reply_us,
+                                                                self._t_first_send)) / 1000)
+            probe = self.state == P.LOST and now - self._lost_probe_us > pol.reconnect_s * 1e6
+            # Routine STATUS just after a reply: the next target is ~a period away.
+            routine = (self.sink.has_device and self.state == P.RUN
+                       and now - self._lost_probe_us > pol.status_every_s * 1e6
+                       and 0 <= now - self._last_reply_us < 5000)
+        if routine:
+            self._lost_probe_us = now
+            self._probe_device()
+        for row in done:
+            self._finish(row)
+        if probe:
+            self._lost_probe_us = now
+            self._probe_device()
+        return fd
 
     def _check_link_errors(self) -> None:
         """New CRC/frame errors or NACKs counted by the link since the last look."""
@@ -230,7 +248,7 @@ class OnlineSession:
                         self.event("safe_state", reason="device refused targets: not active (NACK 3)")
             if self.counters[f"reported_{kind}"] < 20:   # the log keeps the first 20 of each kind
                 self.counters[f"reported_{kind}"] += 1
-                self.event("link_errors", kind=kind, new=new, total=n)
+                self.event("link_errors", error=kind, new=new, total=n)
         self._link_errors_seen = errs
 
     def _probe_device(self) -> None:
@@ -254,6 +272,7 @@ class OnlineSession:
             if self.state == P.LOST:
                 self.state = P.SAFE
                 self.event("device_back", device_state=_STATE_NAMES.get(st.state, st.state))
+        self._check_device(int(st.state), int(st.faults))
 
     def _on_reply(self, r) -> None:
         kind, obj = r.kind, r.obj
@@ -287,11 +306,11 @@ class OnlineSession:
             if new & 1:
                 self.counters["watchdog_trips"] += 1
         self._device_faults_seen = faults
-        if state in (2, 3):
+        if state != 1:   # IDLE, SAFE or FAULT while the host thinks it is tracking
             with self._lock:
                 if self.state in (P.RUN, P.HOLD):
                     self.state = P.SAFE
-                    self.event("safe_state", reason=f"device reports {_STATE_NAMES[state]}")
+                    self.event("safe_state", reason=f"device reports {_STATE_NAMES.get(state, state)}")
 
     # ---- main thread -------------------------------------------------------------------------
 
@@ -305,35 +324,35 @@ class OnlineSession:
             return
         with self._lock:
             self.state = P.RUN
-            self._last_angle = None
+            self._last_angle = None          # the device starts from its measured angle
+            self._last_sent_us = now_us()    # the hold clock starts at ENABLE
             self._want_enable = False
             self._last_reply_us = max(self._last_reply_us, now_us())
         self.counters["enables"] += 1
         self.event("enabled", reason=why)
 
     def _policy_tick(self, now: int, stalled: bool) -> None:
-        # Fast path without the lock: the reader must never queue behind the link's threads.
-        if not stalled and self.state != P.HOLD and not self._want_enable:
-            return
+        # A target missing for 1.5 periods is replaced by the last safe one (HOLD) well before
+        # the device's watchdog (3 periods) trips; holding lasts at most hold_max_s.
+        gap = now - self._last_sent_us
+        if not (self.state == P.HOLD or self._want_enable
+                or (self.state == P.RUN and self._last_sent_us and gap > 1.5 * self.period_us)):
+            return     # fast path without the lock: the reader never queues behind the link
         pol = self.policy
-        hold_row = None
+        disable = False
         with self._lock:
-            if self.state == P.RUN and stalled and now - self._last_sent_us > self.period_us:
+            if self.state == P.RUN and self._last_sent_us and now - self._last_sent_us > 1.5 * self.period_us:
                 self.state = P.HOLD
                 self._hold_since = now
-                self.event("hold", reason="source stalled")
+                self.event("hold", reason="source stalled" if stalled else "no prediction in time")
             if self.state == P.HOLD:
                 if now - self._hold_since > pol.hold_max_s * 1e6:
                     self.state = P.SAFE
-                    self.event("safe_state", reason=f"source stalled for more than {pol.hold_max_s:g} s")
+                    self.event("safe_state", reason=f"no fresh prediction for more than {pol.hold_max_s:g} s"
+                               + (" (source stalled)" if stalled else ""))
                     disable = True
-                else:
-                    disable = False
-                    if now - self._last_sent_us >= self.period_us and self._last_angle is not None:
-                        hold_row = {"angle_deg": self._last_angle, "flags": _HELD, "action": "held"}
-                        self._send_hold(hold_row)
-            else:
-                disable = False
+                elif now - self._last_sent_us >= self.period_us and self._last_angle is not None:
+                    self._send_hold({"angle_deg": self._last_angle, "flags": _HELD, "action": "held"})
             want = self._want_enable
         if disable:
             self._disable_quietly()

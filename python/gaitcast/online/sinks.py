@@ -1,7 +1,7 @@
 """Target sinks: where each prediction goes. A thin, thread-safe adapter over `gaitcast.link`.
 
     uart:PORT[@BAUD]  can:slcan:PORT  can:socketcan:CHANNEL  can:virtual   (gaitcast.link)
-    none              nothing leaves the host; targets are stamped as written and logged
+    none              nothing leaves the host (the link's NullLink); targets are logged
 
 The session calls `send` from the runtime loop's thread, `poll` from its telemetry thread and
 `enable`/`disable`/`recover` from the main thread, so every link call goes through one lock.
@@ -51,8 +51,6 @@ class TargetSink:
         self.is_can = spec.startswith("can:")
         if link is not None:
             self.link = link
-        elif spec == "none":
-            self.link = None      # nothing to talk to: no enable, no telemetry
         else:
             from gaitcast.link import open_link
 
@@ -64,7 +62,8 @@ class TargetSink:
 
     @property
     def has_device(self) -> bool:
-        return self.link is not None
+        """False for `none`: nothing answers, so silence is not a fault there."""
+        return self.link is not None and self.spec != "none"
 
     def enable(self) -> None:
         """CLEAR_FAULTS then ENABLE: the device starts from its measured angle, rate limited, and
