@@ -317,53 +317,29 @@ def real_windows(raw: np.ndarray, fs: float, design, mean, std, length: int, n: 
     return np.stack([x[e - length + 1:e + 1].T for e in ends]).astype(np.float32)
 
 
-def _field(obj, *names, required=True):
-    for n in names:
-        if isinstance(obj, dict) and n in obj:
-            return obj[n]
-        if hasattr(obj, n):
-            return getattr(obj, n)
-    if required:
-        raise BundleError(f"trained run has none of {names}; is it a run written by gaitcast train?")
-    return None
-
-
 def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw=None, int8: bool = False) -> dict:
-    """Export a run trained by gaitcast.training (load_run) to a bundle; see export_models.
-    data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check (default: none
-    beyond what the run provides)."""
+    """Export a run folder written by gaitcast.training (`load_run`) to a bundle; see export_models.
+    data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check."""
     try:
         from gaitcast.training.run import load_run
     except ImportError as e:
         raise BundleError(f"cannot read trained runs: {e} (install gaitcast with the 'train' extra: torch)") from e
-    from gaitcast import dsp
-    from gaitcast.training.models.proposed import GaitModelExport
-    from gaitcast.training.models.timing import TimingExport
 
     r = load_run(run)
-    channels = list(_field(r, "channels", "channel_names"))
-    fs = float(_field(r, "fs", "emg_fs"))
-    spec = _field(r, "window", "window_spec", "spec")
-    L, S, H = spec.samples(fs) if hasattr(spec, "samples") else (spec["length"], spec["stride"], spec["horizon"])
-    design = _field(r, "design", "filter_design")
-    design = design if hasattr(design, "to_dict") else dsp.ChainDesign.from_dict(design)
-    norm = _field(r, "norm", "normalisation", "normalization", "stats")
-    mean, std = _field(norm, "mean"), _field(norm, "std")
-    model = _field(r, "model", "main_model")
-    timing = _field(r, "timing", "timing_model", "timing_predictor", required=False)
-    decoupled = bool(getattr(model, "decouple", False))
-    use_filter = bool(getattr(model, "activation_filter", False))
-    mask = _field(r, "mask", "principal_mask", "activation_mask", required=use_filter)
-    export_model = _field(r, "model_export", required=False) or GaitModelExport(model)
-    export_timing = None
-    if use_filter or timing is not None:
-        export_timing = _field(r, "timing_export", required=False) or (TimingExport(timing) if timing is not None else None)
-    real = real_windows(data_raw, fs, design, mean, std, L) if data_raw is not None else None
-    cfg = _field(r, "config", required=False)
-    prov = {"run": str(run), "config": cfg if isinstance(cfg, dict) else (vars(cfg) if cfg is not None and hasattr(cfg, "__dict__") else cfg),
-            "data_fingerprint": _field(r, "data_fingerprint", "fingerprint", required=False)}
-    return export_models(out, model=export_model, timing=export_timing, channels=channels, fs=fs, window_length=L,
-                         stride=S, horizon=H, design=design, mean=mean, std=std, decoupled=decoupled,
-                         activation_filter=use_filter, mask=mask if use_filter else None, real_windows=real,
-                         safety=safety, quality=quality, provenance=json.loads(json.dumps(prov, default=str)),
+    L, S, H = r.spec.samples(r.fs)
+    timing, model = r.export_modules()
+    decoupled = bool(getattr(r.model, "decouple", False))
+    use_filter = r.uses_filter
+    if use_filter and timing is None:
+        raise BundleError(f"{run}: the variant uses the activation filter but the run has no timing predictor")
+    mean, std = r.mean, r.std
+    real = real_windows(data_raw, r.fs, r.design, mean, std, L) if data_raw is not None else None
+    meta = json.loads((Path(run) / "run.json").read_text())
+    prov = {"run": str(Path(run).resolve()), "config": r.config, "target": r.target,
+            "data_fingerprint": meta.get("data_fingerprint"), "model": meta.get("model"), "steps": r.steps}
+    return export_models(out, model=model, timing=timing if use_filter else None, channels=list(r.channels), fs=r.fs,
+                         window_length=L, stride=S, horizon=H, design=r.design, mean=mean, std=std,
+                         decoupled=decoupled, activation_filter=use_filter,
+                         mask=r.mask_for(r.target) if use_filter else None, real_windows=real, safety=safety,
+                         quality=quality, provenance=json.loads(json.dumps(prov, default=str)),
                          overwrite=overwrite, int8=int8)

@@ -35,7 +35,7 @@ def _pct(a, q):
     return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
 
 
-def _make_bundle(tmp, C: int, fs: float, int8: bool = False):
+def _make_bundle(tmp, C: int, fs: float, raw, int8: bool = False):
     import numpy as np
     import torch
 
@@ -50,12 +50,13 @@ def _make_bundle(tmp, C: int, fs: float, int8: bool = False):
     model = GaitModelExport(build_model("proposed", C, L, "A,B,C").eval()).eval()
     timing = TimingExport(TimingPredictor(C, L).eval()).eval()
     design = dsp.design_chain(fs, band=(20.0, min(500.0, 0.4 * fs)), order=8, notch_hz=50.0)
+    mean, std = dsp.calibrate(raw, design)
     bins = 100
     p = (np.arange(bins) + 0.5) / bins
     mask = np.clip(np.stack([np.sin(2 * np.pi * (p + k / C)) for k in range(C)], 1), 0, None) + 0.05
     names = ["RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL"][:C] + [f"CH{i}" for i in range(8, C)]
     export_models(tmp, model=model, timing=timing, channels=names, fs=fs, window_length=L, stride=S, horizon=S,
-                  design=design, mean=np.full(C, 1e-5), std=np.full(C, 1e-5), decoupled=True,
+                  design=design, mean=mean, std=std, decoupled=True,
                   activation_filter=True, mask=mask, provenance={"run": "bench: random init"}, overwrite=True,
                   int8=int8)
     return model, timing
@@ -150,12 +151,14 @@ def run(args) -> int:
     else:
         bundle = Path(tmp.name) / "bundle"
         print(f"bench runtime: exporting randomly initialised {args.channels} x {int(round(args.fs))} models ...", flush=True)
-        model, timing = _make_bundle(bundle, args.channels, args.fs)
+        raw = _raw(args.channels, args.fs)
+        model, timing = _make_bundle(bundle, args.channels, args.fs, raw)
         if args.int8:
-            _make_bundle(Path(tmp.name) / "int8", args.channels, args.fs, int8=True)
+            _make_bundle(Path(tmp.name) / "int8", args.channels, args.fs, raw, int8=True)
     man = json.loads((bundle / "manifest.json").read_text())
     C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
-    raw = _raw(C, float(man["fs_hz"]))
+    if args.bundle:
+        raw = _raw(C, float(man["fs_hz"]))
 
     recs, call_ns = _cpp_hops(bundle, raw, args.hops)
     cpp = {s: recs[f"{s}_ns"] / 1e6 for s in STAGES}

@@ -63,13 +63,9 @@ def run(args) -> int:
         if not run_path or not Path(run_path).exists():
             raise BundleError(f"--engine torch needs the trained run: pass --run RUN (the bundle names {run_path!r})")
         from gaitcast.training.run import load_run
-        from gaitcast.training.models.proposed import GaitModelExport
-        from gaitcast.training.models.timing import TimingExport
 
-        r = load_run(run_path)
-        timing = getattr(r, "timing", None)
-        res = P.offline_predict(man, raw, *P.torch_functions(TimingExport(timing) if timing is not None else None,
-                                                             GaitModelExport(r.model), man["variant"]["decoupled"]))
+        timing, model = load_run(run_path).export_modules()
+        res = P.offline_predict(man, raw, *P.torch_functions(timing, model, man["variant"]["decoupled"]))
     P.write_csv(args.out, res)
     n = len(res["sample_index"])
     held = int(((res["flags"] & 8) > 0).sum()) if n else 0

@@ -1,0 +1,97 @@
+"""`gaitcast export --run` on a run folder written by the training side (weights random, saved with
+gaitcast.training.run.save_run), then `gaitcast predict` with the three engines."""
+import csv
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from gaitcast.cli import main  # noqa: E402
+from runtimehelpers import SMALL, SMALL_CHANNELS  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def run_and_data(tmp_path_factory, synth_recording):
+    from gaitcast import dsp
+    from gaitcast.data.masks import subject_mask
+    from gaitcast.data.native import save_dataset
+    from gaitcast.data.recording import Dataset
+    from gaitcast.data.windows import WindowSpec
+    from gaitcast.training.config import defaults
+    from gaitcast.training.models import build_model
+    from gaitcast.training.models.timing import TimingPredictor
+    from gaitcast.training.run import TrainedRun, save_run
+
+    root = tmp_path_factory.mktemp("run")
+    torch.manual_seed(4)
+    cfg = defaults()
+    cfg["data"].update(window_s=SMALL["L"] / SMALL["fs"], stride_s=0.05, horizon_s=0.05)
+    cfg["model"].update(name="proposed", variant="A,B,C")
+    C, L = SMALL["C"], SMALL["L"]
+    model = build_model("proposed", C, L, "A,B,C").eval()
+    with torch.no_grad():
+        model.target_mean.copy_(torch.tensor([0.5, 30.0, 20.0]))
+        model.target_std.copy_(torch.tensor([3.0, 40.0, 30.0]))
+    design = dsp.design_chain(SMALL["fs"], band=(20.0, 170.0), order=4, notch_hz=50.0)
+    mean, std = dsp.calibrate(synth_recording.emg, design)
+    mask = subject_mask([synth_recording], bins=100, design=design)
+    run = TrainedRun(cfg, SMALL_CHANNELS, SMALL["fs"], WindowSpec(L / SMALL["fs"], 0.05, 0.05), design,
+                     {"S1": (mean, std)}, {"S1": mask}, model, TimingPredictor(C, L).eval(), target="S1", mask=mask)
+    save_run(run, root / "run", data_fingerprint="synthetic-seed-3")
+    ds = save_dataset(Dataset([synth_recording]), root / "data")
+    return root / "run", ds, root
+
+
+def read(path):
+    rows = list(csv.reader(open(path)))
+    return rows[0], np.array(rows[1:], float)
+
+
+def test_export_run_then_predict_with_every_engine(run_and_data, capsys):
+    run, ds, root = run_and_data
+    b = root / "bundle"
+    assert main(["export", "--run", str(run), "--out", str(b), "--data", str(ds), "--max-angle", "150"]) == 0
+    out = capsys.readouterr().out
+    assert "wrote" in out and "model_real_max_abs" in out
+    import json
+
+    man = json.loads((b / "manifest.json").read_text())
+    assert man["provenance"]["data_fingerprint"] == "synthetic-seed-3" and man["safety"]["max_angle_deg"] == 150.0
+    assert man["channels"] == list(SMALL_CHANNELS) and man["window"]["length"] == SMALL["L"]
+    res = {}
+    for engine, extra in [("torch", []), ("onnx", []), ("cpp", ["--block", "random"])]:
+        p = root / f"{engine}.csv"
+        assert main(["predict", "--bundle", str(b), "--data", str(ds), "--engine", engine, "--out", str(p), *extra]) == 0
+        res[engine] = read(p)
+    header, t = res["torch"]
+    assert header == ["sample_index", "angle_deg", "pattern", "mu", "sigma", "phase_start", "phase_end", "flags"]
+    for engine in ("onnx", "cpp"):
+        g = res[engine][1]
+        np.testing.assert_array_equal(g[:, 0], t[:, 0])
+        assert np.max(np.abs(g[:, 1] - t[:, 1])) <= 1e-3, engine
+        np.testing.assert_array_equal(g[:, 7], t[:, 7])
+    assert main(["export", "--run", str(run), "--out", str(b)]) == 2  # exists, no --force
+    assert "pass --force" in capsys.readouterr().err
+
+
+def test_export_int8_bundle_runs_and_records_its_deviation(run_and_data):
+    run, ds, root = run_and_data
+    from gaitcast.export import export_run
+    from gaitcast.predict import runtime_predict
+
+    parity = export_run(run, root / "int8", int8=True)
+    assert parity["int8"]["scheme"].startswith("int8") and parity["int8"]["model_random_max_abs_vs_torch"] > 0
+    import json
+
+    man = json.loads((root / "int8" / "manifest.json").read_text())
+    assert man["quantization"].startswith("int8")
+    from gaitcast.data.loaders import load_dataset
+
+    raw = load_dataset(ds).recordings[0].emg
+    assert len(runtime_predict(root / "int8", raw)["angle_deg"]) > 100
+
+
+def test_export_of_a_non_run_folder_is_a_clear_error(tmp_path, capsys):
+    assert main(["export", "--run", str(tmp_path), "--out", str(tmp_path / "b")]) == 2
+    assert "not a finished run folder" in capsys.readouterr().err
