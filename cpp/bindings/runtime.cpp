@@ -63,6 +63,15 @@ py::array window_array(const float* p, int C, int L) {
 struct PyLoop {
   std::unique_ptr<SampleQueue> queue;
   std::unique_ptr<FixedPeriodLoop> loop;
+  // Destroyed with the GIL held: the loop thread may be waiting for it inside the sink, so stop it
+  // with the GIL released, then drop the sink (a Python object) with the GIL held again.
+  ~PyLoop() {
+    if (loop) {
+      py::gil_scoped_release release;
+      loop->stop();
+    }
+    loop.reset();
+  }
 };
 
 py::dict loop_stats_dict(const LoopStats& s) {

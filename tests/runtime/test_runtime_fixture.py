@@ -129,3 +129,20 @@ def test_loop_reports_when_realtime_scheduling_is_refused_or_granted():
     assert s["cycles"] == 2
     # Either granted, or refused with the reason and the fix; never silent.
     assert s["realtime"] or ("SCHED_FIFO" in s["realtime_note"] and "CAP_SYS_NICE" in s["realtime_note"])
+
+
+def test_dropping_a_running_loop_stops_it_without_deadlock():
+    raw = fixture_recording()
+    rt = gaitcast.Runtime(DATA / "direct")
+    got = []
+    loop = rt.loop(sink=lambda rec: got.append(1), period_s=0.002, queue_s=4.0, realtime_priority=0)
+    loop.push(raw)
+    loop.start()
+    time.sleep(0.02)
+    del loop  # the C++ thread is stopped and joined while it may be waiting for the GIL in the sink
+    import gc
+
+    gc.collect()
+    n = len(got)
+    time.sleep(0.02)
+    assert len(got) == n and n > 0
