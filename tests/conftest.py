@@ -15,3 +15,14 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared data folder not found at {SHARED_DATA} (set GAITCAST_SHARED_DATA)")
     return SHARED_DATA
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Test folders are not packages (helpers import siblings by name), so test file basenames
+    must be unique across tests/: pytest would otherwise refuse to collect the second one."""
+    seen = {}
+    for item in items:
+        path = Path(str(item.fspath))
+        other = seen.setdefault(path.name, path)
+        if other != path:
+            raise pytest.UsageError(f"test file names must be unique: {other} and {path}")
