@@ -5,7 +5,8 @@
     result.json        metrics of a finished unit (see docs/evaluation.md)
     predictions.npz    per-window truth and predictions (figures, re-scoring)
     error.txt          the traceback of the last failure
-    work/              the model's own checkpoints, so an interrupted unit can resume
+    work/              the model's run folder; its checkpoints/ (removed once the unit is done)
+                       let an interrupted unit resume
 
 A unit is finished only when status.json says "done", which is written last: a crash at any point
 leaves it "running" (interrupted) or absent, and the next run does it again.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
 from pathlib import Path
 
@@ -90,6 +92,8 @@ class Store:
         _write_atomic(d / "result.json", _json(meta))
         (d / "error.txt").unlink(missing_ok=True)
         self._set_status(u["hash"], state="done", finished=time.time(), finished_by=run_id)
+        # Checkpoints only serve resuming; a finished unit keeps its run folder (weights, config).
+        shutil.rmtree(d / "work" / "checkpoints", ignore_errors=True)
 
     def save_failed(self, u: dict, res: dict, run_id: str) -> None:
         d = self.dir(u["hash"])
