@@ -71,7 +71,9 @@ class UartDevice {
   }
   py::bytes receive(const py::bytes& data, uint32_t now_us) {
     std::string s = data;
+    uint8_t before = fw_.state;
     gc_fw_receive(&fw_, reinterpret_cast<const uint8_t*>(s.data()), s.size(), now_us);
+    note_state(before, now_us);
     std::string out(fw_.tx_len, '\0');
     size_t n = gc_fw_take_tx(&fw_, reinterpret_cast<uint8_t*>(out.data()), out.size());
     out.resize(n);
@@ -81,10 +83,19 @@ class UartDevice {
   std::vector<std::pair<uint16_t, uint32_t>> advance(uint32_t now_us) {
     std::vector<std::pair<uint16_t, uint32_t>> applied;
     advance_ticks(last_tick_, now_us, [&](uint32_t t) {
+      uint8_t before = fw_.state;
       gc_apply_event_t ev = tick(t);
       if (ev.applied) applied.emplace_back(ev.seq, ev.t_apply_us);
+      note_state(before, t);
     });
     return applied;
+  }
+  // State changes since the last call: [(device time, old, new)], stamped with the tick or the
+  // receive time at which the firmware made them (not when the simulator got round to it).
+  std::vector<std::tuple<uint32_t, uint8_t, uint8_t>> take_transitions() {
+    auto out = std::move(transitions_);
+    transitions_.clear();
+    return out;
   }
   uint32_t next_tick_us() const { return last_tick_ + kTickUs; }
   py::dict counters() const {
@@ -111,7 +122,11 @@ class UartDevice {
     gc_knee_step(&knee_, torque, kTickUs * 1e-6f);
     return ev;
   }
+  void note_state(uint8_t before, uint32_t t) {
+    if (fw_.state != before && transitions_.size() < 1024) transitions_.emplace_back(t, before, fw_.state);
+  }
   uint32_t last_tick_;
+  std::vector<std::tuple<uint32_t, uint8_t, uint8_t>> transitions_;
 };
 
 gc_mit_range_t range_from(const py::dict& d) {
@@ -200,6 +215,7 @@ PYBIND11_MODULE(_firmware, m) {
       .def("receive", &UartDevice::receive, py::arg("data"), py::arg("now_us"),
            "Handle received bytes at now_us; returns the reply bytes")
       .def("advance", &UartDevice::advance, py::arg("now_us"))
+      .def("take_transitions", &UartDevice::take_transitions)
       .def_property_readonly("next_tick_us", &UartDevice::next_tick_us)
       .def_property_readonly("counters", &UartDevice::counters)
       .def_property_readonly("state", [](const UartDevice& d) { return d.fw_.state; })

@@ -50,8 +50,8 @@ class UartSimulator(Runner):
         self.frame_log = FrameLog(frame_log) if frame_log else None
         self.targets = TargetLog(target_log)
         self.replies = {"telemetry": 0, "nack": 0, "other": 0}
-        self.transitions: list[tuple[int, int, int]] = []
-        self._last_state = self.device.state
+        self.transitions: list[tuple[int, int, int, int]] = []
+        self.watchdog_notice_ms: list[float] = []
         self.nack_reasons: dict[int, int] = {}
         self._log_decoder = None
         if self.frame_log:
@@ -96,12 +96,12 @@ class UartSimulator(Runner):
         self._deliver(chunk, now_us())
 
     def _deliver(self, chunk: bytes, t_us: int) -> None:
-        for seq, t_apply in self.device.advance(t_us):  # ticks due before these bytes run first
-            self.targets.applied(seq, t_apply)
+        self._advance(t_us)  # ticks due before these bytes run first
         if self._log_decoder is not None:
             for cmd, payload in self._log_decoder.feed(chunk):
                 self.frame_log.write(t_us, "rx", cmd, bytes([cmd]) + payload)
         out = self.device.receive(chunk, t_us)
+        self._note_transitions(t_us)
         if not out:
             return
         if self.faults.silent(time.monotonic() - self.started_at):
@@ -128,12 +128,19 @@ class UartSimulator(Runner):
             self._write(out)
 
     def tick(self, t_us: int) -> None:
+        self._advance(t_us)
+
+    def _advance(self, t_us: int) -> None:
         for seq, t_apply in self.device.advance(t_us):
             self.targets.applied(seq, t_apply)
-        state = self.device.state
-        if state != self._last_state:  # e.g. the watchdog tripping: (time, old, new)
-            self.transitions.append((t_us, self._last_state, state))
-            self._last_state = state
+        self._note_transitions(t_us)
+
+    def _note_transitions(self, t_seen_us: int) -> None:
+        # (device time of the change, old, new, time the simulator loop saw it)
+        for t, old, new in self.device.take_transitions():
+            self.transitions.append((t, old, new, t_seen_us))
+            if new == 2:  # SAFE: how late the loop noticed the watchdog
+                self.watchdog_notice_ms.append(((t_seen_us - t) & 0xFFFFFFFF) / 1000)
 
     def next_tick_us(self) -> int:
         return self.device.next_tick_us
@@ -176,4 +183,5 @@ class UartSimulator(Runner):
         return {"link": "uart", "path": self.path, **c, "replies": dict(self.replies),
                 "nack_reasons": dict(self.nack_reasons), "faults_injected": dict(self.faults.counts),
                 "state": self.device.state, "fault_bits": self.device.faults,
-                "t_emg_to_rx_ms": percentiles(emg_to_rx), "rx_to_apply_ms": percentiles(apply)}
+                "t_emg_to_rx_ms": percentiles(emg_to_rx), "rx_to_apply_ms": percentiles(apply),
+                "watchdog_notice_ms": percentiles(self.watchdog_notice_ms)}

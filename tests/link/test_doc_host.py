@@ -61,6 +61,9 @@ def test_host_from_the_document_drives_the_simulator(tmp_path):
         try:
             tty.setraw(fd)
             termios.tcflush(fd, termios.TCIOFLUSH)
+            # SET_CONFIG in IDLE: a 1 s watchdog, so a loaded test machine cannot trip it
+            os.write(fd, frame(0x21, struct.pack(">HhhH", 1000, 0, 12000, 50000)))
+            assert read_frame(fd) == (0xA1, struct.pack(">HhhH", 1000, 0, 12000, 50000))
             os.write(fd, frame(0x02))  # ENABLE
             cmd, p = read_frame(fd)
             assert cmd == 0x82 and p[0] == 1  # STATUS, ACTIVE

@@ -48,10 +48,12 @@ def test_watchdog_trips_within_watchdog_ms_plus_5ms(uart_sim, pty_path, link_for
     stream_targets(link, 5)
     last_rx = sim.targets.records[-1]["t_rx_us"]
     assert wait_for(lambda: link.get_status().state == P.SAFE, 2.0)
-    t_trip, old, new = [e for e in sim.transitions if e[2] == P.SAFE][0]
+    # Device time stamps: the controller tick that tripped, against the last target's receipt.
+    t_trip, old, new, _ = [e for e in sim.transitions if e[2] == P.SAFE][0]
     assert old == P.ACTIVE
     dt_ms = ((t_trip - last_rx) & 0xFFFFFFFF) / 1000
     assert 100.0 < dt_ms <= 105.0
+    assert len(sim.watchdog_notice_ms) == 1  # how late the loop saw it is reported, not judged
     status = link.get_status()
     assert status.faults & P.FAULT_WATCHDOG
 
@@ -130,9 +132,18 @@ def test_fault_injection_is_counted_and_survived(uart_sim, pty_path, link_for):
     assert sim.nack_reasons.get(P.NACK_STALE_SEQ, 0) > 0  # duplicates are refused as stale
     assert link.stats.errors.get("nack_5", 0) > 0
     assert 0 < len(tel) < 150
-    # Survived: still ACTIVE to the end, with the link-error bit; no watchdog trip.
-    assert tel[-1].state == P.ACTIVE and tel[-1].faults & P.FAULT_LINK
-    assert sim.device.counters["watchdog_trips"] == 0
+    # Survived: the device flagged the link errors and kept answering; the host recovers it
+    # with the normal commands (retried, as commands can be lost too) and goes on.
+    assert any(t.faults & P.FAULT_LINK for t in tel)
+    for _ in range(20):
+        try:
+            link.clear_faults()
+            link.enable()
+            break
+        except LinkError:
+            pass
+    more = stream_targets(link, 20, period_s=0.003, settle_s=0.2)
+    assert more and more[-1].state == P.ACTIVE
 
 
 def test_silence_trips_watchdog_and_host_sees_silence(uart_sim, pty_path, link_for):

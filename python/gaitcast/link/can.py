@@ -46,6 +46,9 @@ class CanLink(Link):
         self._cmd_id, self._cmd_ext = mit.cmd_id(profile, motor_id)
         self._reply_id, self._reply_ext = mit.reply_id(profile, motor_id)
         opts = dict(bus_options)
+        # pyserial's write timeout fires after a complete write when the thread was preempted:
+        # on slcan (a local serial device) write blocking, which returns at once with buffer room.
+        self._send_timeout = None if interface == "slcan" else 0.01
         if interface == "slcan":
             opts.setdefault("bitrate", bitrate)
             opts.setdefault("sleep_after_open", 0.0)  # python-can waits 2 s for USB adapters
@@ -72,7 +75,7 @@ class CanLink(Link):
         import can
         try:
             self.bus.send(can.Message(arbitration_id=self._cmd_id, is_extended_id=self._cmd_ext,
-                                      data=data), timeout=0.01)
+                                      data=data), timeout=self._send_timeout)
         except (can.CanError, OSError) as exc:
             self.stats.error("io")
             raise LinkError(f"CAN send on {self.interface}:{self.channel} failed: {exc}") from None
