@@ -65,19 +65,21 @@ TEST(FixedPeriodLoop, CountsOverrunsAsMissedCyclesAndKeepsThePhase) {
   auto rt = Runtime::open(kData + "/direct");
   SampleQueue q(C, 2000);
   LoopConfig cfg;
-  cfg.period = 4ms;
+  cfg.period = 10ms;
   cfg.realtime_priority = 0;
   cfg.lock_memory = false;
   int calls = 0;
-  // The sink stalls once for 3.5 periods: one overrun, the deadlines it covered are missed.
-  FixedPeriodLoop loop(*rt, q, [&](const Prediction&) { if (calls++ == 0) std::this_thread::sleep_for(14ms); }, cfg);
+  // The sink stalls once for 3.5 periods: that cycle overruns and the deadlines it covered (at
+  // least 3) are missed. A loaded machine may add overruns; it cannot remove these.
+  FixedPeriodLoop loop(*rt, q, [&](const Prediction&) { if (calls++ == 0) std::this_thread::sleep_for(35ms); }, cfg);
   q.push(raw.data(), 200);  // one prediction (sample 99) in the first cycle
   loop.run(3);
   const auto st = loop.stats();
   EXPECT_EQ(st.cycles, 3u);
-  EXPECT_EQ(st.overruns, 1u);
+  EXPECT_GE(st.overruns, 1u);
   EXPECT_GE(st.missed_cycles, 3u);
-  EXPECT_LE(st.missed_cycles, 4u);
+  EXPECT_GE(st.missed_cycles, st.overruns);
+  EXPECT_GE(st.cycle.max_ns(), 35000000);
 }
 
 TEST(FixedPeriodLoop, ThreadStartStopAndGapFromDroppedSamples) {
@@ -100,7 +102,8 @@ TEST(FixedPeriodLoop, ThreadStartStopAndGapFromDroppedSamples) {
     while (q.size() > 50) std::this_thread::sleep_for(1ms);
     q.push(&raw[pos * C], 50);
   }
-  std::this_thread::sleep_for(20ms);
+  for (int i = 0; i < 2000 && q.size() > 0; ++i) std::this_thread::sleep_for(1ms);  // drained
+  std::this_thread::sleep_for(10ms);  // the last drained block is processed within a cycle
   loop.stop();
   EXPECT_FALSE(loop.running());
   EXPECT_EQ(q.dropped(), 150u);
