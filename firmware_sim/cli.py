@@ -67,6 +67,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _ms(p: dict) -> str:
+    if not p or p.get("p50") is None:
+        return "n/a"
+    return f"p50 {p['p50']:.3f} / p99 {p['p99']:.3f} / max {p['max']:.3f} ms"
+
+
+def format_summary(s: dict) -> str:
+    lines = [f"gaitcast-sim summary ({s['link']} on {s['path']})"]
+    if s["link"] == "uart":
+        lines += [
+            f"  frames received {s['rx_ok']}, CRC errors {s['rx_crc_errors']}, frame errors "
+            f"{s['rx_frame_errors']}, garbage bytes {s['rx_garbage_bytes']}",
+            f"  targets accepted {s['targets_accepted']}, NACKs {s['nacks_sent']} "
+            f"{s['nack_reasons'] or ''}, watchdog trips {s['watchdog_trips']}",
+            f"  t_emg -> t_rx  {_ms(s['t_emg_to_rx_ms'])}",
+            f"  t_rx -> apply  {_ms(s['rx_to_apply_ms'])}",
+            f"  final state {('IDLE', 'ACTIVE', 'SAFE', 'FAULT')[s['state']]}, faults 0x{s['fault_bits']:02X}",
+        ]
+    else:
+        lines += [
+            f"  frames received {s['rx_frames']}, replies {s['tx_frames']}, commands {s['commands']}, "
+            f"ignored {s['ignored_frames']}, slcan errors {s['slcan_errors']}",
+            f"  motor timeouts (zero torque) {s['motor_timeouts']}, motor mode {s['motor_mode']}",
+            f"  rx -> apply  {_ms(s['rx_to_apply_ms'])}",
+        ]
+    injected = {k: v for k, v in s["faults_injected"].items() if v}
+    if injected:
+        lines.append(f"  faults injected {injected}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from firmware_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise
@@ -105,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _stop)
     sim.run()  # in this thread: returns on a signal or --duration
     summary = sim.summary()
-    print("gaitcast-sim summary: " + json.dumps(summary, sort_keys=True), flush=True)
+    print(format_summary(summary), flush=True)
     if args.summary_json:
         with open(args.summary_json, "w") as f:
             json.dump(summary, f, indent=2, sort_keys=True)

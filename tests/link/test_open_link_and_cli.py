@@ -73,3 +73,17 @@ def test_cli_can_duration_and_candump(tmp_path):
                         "--candump-log", str(log)], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stderr
     assert "gaitcast-sim summary" in r.stdout and log.exists()
+
+
+def test_sigterm_stops_cleanly_with_a_summary(tmp_path):
+    import signal
+
+    from firmware_sim.simulator import SpawnedSimulator
+
+    path = str(tmp_path / "exo")
+    sim = SpawnedSimulator(["uart", "--pty-link", path], path)
+    sim.proc.send_signal(signal.SIGTERM)
+    out, err = sim.proc.communicate(timeout=10)
+    assert sim.proc.returncode == 0, err
+    assert "gaitcast-sim summary (uart" in out and "watchdog trips 0" in out
+    assert not (tmp_path / "exo").exists()  # the symlink is removed at exit

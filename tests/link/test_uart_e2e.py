@@ -131,6 +131,8 @@ def test_fault_injection_is_counted_and_survived(uart_sim, pty_path, link_for):
     assert c["rx_crc_errors"] + c["rx_frame_errors"] > 0
     assert sim.nack_reasons.get(P.NACK_STALE_SEQ, 0) > 0  # duplicates are refused as stale
     assert link.stats.errors.get("nack_5", 0) > 0
+    assert link.stats.errors.get("lost", 0) > 0  # dropped targets, detected by newer telemetry
+    assert len(tel) + link.stats.errors["lost"] <= 150
     assert 0 < len(tel) < 150
     # Survived: the device flagged the link errors and kept answering; the host recovers it
     # with the normal commands (retried, as commands can be lost too) and goes on.

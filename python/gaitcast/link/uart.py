@@ -69,12 +69,18 @@ class UartLink(Link):
                 if sent is None:
                     self.stats.error("unmatched")
                 else:
+                    # The device answers in order: older targets still waiting were lost.
+                    while self._outstanding and _older(next(iter(self._outstanding)), reply.seq):
+                        self._outstanding.popitem(last=False)
+                        self.stats.error("lost")
                     # One-way latency on a shared CLOCK_MONOTONIC: device receive - host send.
                     lat = wrap_diff_us(reply.t_rx_us, sent)
                     self.stats.latencies_us.append(lat)
                     reply = _with_latency(reply, lat)
                 self._telemetry.append(reply)
             elif isinstance(reply, P.Nack) and reply.cmd == P.SET_TARGET:
+                # A NACK names no seq (it may answer a duplicate): the target it refused is
+                # counted lost once a newer TELEMETRY arrives.
                 self.stats.error(f"nack_{reply.reason}")
                 self._replies.append((cmd, reply))
             else:
@@ -180,6 +186,11 @@ class UartLink(Link):
             self._ser.close()
         except Exception:  # closing a vanished port must not mask the original error
             pass
+
+
+def _older(a: int, b: int) -> bool:
+    """a is before b in 16-bit serial arithmetic."""
+    return 0 < ((b - a) & 0xFFFF) < 0x8000
 
 
 def _with_latency(t: P.Telemetry, lat: int) -> P.Telemetry:
