@@ -87,3 +87,26 @@ def test_sigterm_stops_cleanly_with_a_summary(tmp_path):
     assert sim.proc.returncode == 0, err
     assert "gaitcast-sim summary (uart" in out and "watchdog trips 0" in out
     assert not (tmp_path / "exo").exists()  # the symlink is removed at exit
+
+
+def test_simulator_on_an_existing_serial_port_via_socat(tmp_path):
+    import shutil
+
+    from firmware_sim import Simulator
+    from linktest_util import wait_for
+
+    socat = shutil.which("socat")
+    if socat is None:
+        pytest.skip("socat not installed (scripts/setup.sh installs it): needed for a linked pty pair")
+    a, b = tmp_path / "dev-a", tmp_path / "dev-b"
+    proc = subprocess.Popen([socat, f"pty,raw,echo=0,link={a}", f"pty,raw,echo=0,link={b}"],
+                            stderr=subprocess.DEVNULL)
+    try:
+        assert wait_for(lambda: a.exists() and b.exists(), 5.0, 0.01)
+        with Simulator("uart", port=str(a)), open_link(f"uart:{b}") as link:
+            assert link.enable().state == P.ACTIVE
+            link.send_target(11.0)
+            assert wait_for(link.poll, 2.0)
+    finally:
+        proc.terminate()
+        proc.wait(5)
