@@ -29,6 +29,7 @@ def test_enable_targets_telemetry_and_device_log(uart_sim, pty_path, link_for):
     assert [t.seq for t in tel] == list(range(1, 41))
     assert all(t.state == P.ACTIVE and t.t_rx_us is not None for t in tel)
     assert all(0 <= t.latency_us < 200_000 for t in tel)  # one-way on the shared clock
+    assert tel[-1].latency_us == (tel[-1].t_rx_us - link.last_send_us) & 0xFFFFFFFF
     assert link.stats.sent == 43 and link.stats.received == 43 and not link.stats.errors
     assert not link.stats.is_silent(0.5)
     # The device log has receive and apply times for every target, apply after receive.

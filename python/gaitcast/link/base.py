@@ -78,6 +78,7 @@ class Link(abc.ABC):
     def __init__(self) -> None:
         self.stats = LinkStats()
         self._seq = 0
+        self.last_send_us: int | None = None  # host time (us, mod 2^32) the last target was written
 
     def next_seq(self) -> int:
         self._seq = (self._seq + 1) & 0xFFFF

@@ -219,6 +219,7 @@ class CanLink(Link):
         data = mit.pack_command(self.profile, self.range, self.map.to_motor(a),
                                 self.map.vel_to_motor(v), self.kp, self.kd, 0.0)
         self._outstanding.append((seq, t if t_emg_us is None else t_emg_us, t, clamp))
+        self.last_send_us = t
         self._send(data)
         self._last_frame, self._last_cmd_angle, self._last_cmd_us = data, a, t
         return seq

@@ -167,6 +167,7 @@ class UartLink(Link):
         frame = P.build_frame(P.SET_TARGET, P.pack_target(
             seq, t if t_emg_us is None else t_emg_us, angle_deg, velocity_dps, flags))
         self._outstanding[seq] = t
+        self.last_send_us = t
         while len(self._outstanding) > _OUTSTANDING_MAX:
             self._outstanding.popitem(last=False)
             self.stats.error("lost")
