@@ -292,8 +292,9 @@ float gc_fw_tick(gc_fw_t *fw, uint32_t now_us, const gc_measurement_t *m, gc_app
     fw->state = GC_STATE_FAULT;
     fw->faults |= GC_FAULT_OVER_TEMP;
   }
+  /* Signed: a tick stamped just before a target's receive time (ISR vs timer) is not a trip. */
   if (fw->state == GC_STATE_ACTIVE &&
-      (uint32_t)(now_us - fw->last_target_us) > (uint32_t)fw->config.watchdog_ms * 1000u) {
+      (int32_t)(uint32_t)(now_us - fw->last_target_us) > (int32_t)fw->config.watchdog_ms * 1000) {
     fw->state = GC_STATE_SAFE;
     fw->faults |= GC_FAULT_WATCHDOG;
     ++fw->watchdog_trips;

@@ -147,6 +147,19 @@ TEST(Firmware, RecoveryIsRateLimitedFromTheMeasuredAngle) {
   EXPECT_NEAR(r.fw.setpoint_deg, 55.0f, 0.6f);
 }
 
+TEST(Firmware, TickStampedBeforeTheTargetIsNotAWatchdogTrip) {
+  gc_fw_t fw;
+  gc_fw_init(&fw, 5000);
+  gc_measurement_t m{10.0f, 0.0f, 0.0f, 25.0f};
+  gc_fw_tick(&fw, 5000, &m, nullptr);
+  auto e = frame(GC_CMD_ENABLE);
+  gc_fw_receive(&fw, e.data(), e.size(), 10000);
+  gc_fw_tick(&fw, 9990, &m, nullptr);  // the timer read the clock just before the UART ISR
+  EXPECT_EQ(fw.state, GC_STATE_ACTIVE);
+  gc_fw_tick(&fw, 10000 + 150000 + 1, &m, nullptr);
+  EXPECT_EQ(fw.state, GC_STATE_SAFE);
+}
+
 TEST(Firmware, StaleSequenceUsesSerialArithmetic) {
   Rig r;
   r.send(frame(GC_CMD_ENABLE));
