@@ -22,13 +22,13 @@ struct PredictionRow {
   std::int64_t sample_index;
   float angle_deg, raw_angle_deg, pattern, mu, sigma, phase_start, phase_end;
   std::uint32_t flags;
-  std::int64_t filter_ns, timing_ns, masking_ns, model_ns, safety_ns, total_ns;
+  std::int64_t filter_ns, timing_ns, masking_ns, model_ns, safety_ns, total_ns, cpu_ns;
 };
 
 PredictionRow to_row(const Prediction& p) {
   return {p.sample_index, p.angle_deg, p.raw_angle_deg, p.pattern, p.mu, p.sigma, p.phase_start, p.phase_end,
           p.flags, p.times.filter_ns, p.times.timing_ns, p.times.masking_ns, p.times.model_ns, p.times.safety_ns,
-          p.times.total_ns};
+          p.times.total_ns, p.times.cpu_ns};
 }
 
 py::dict hist_dict(const LatencyHistogram& h) {
@@ -50,6 +50,7 @@ py::dict stage_dict(const StageHistograms& s) {
   d["model"] = hist_dict(s.model);
   d["safety"] = hist_dict(s.safety);
   d["total"] = hist_dict(s.total);
+  d["cpu"] = hist_dict(s.cpu);
   return d;
 }
 
@@ -103,7 +104,7 @@ void bind_runtime(py::module_& m) {
     }
   });
   PYBIND11_NUMPY_DTYPE(PredictionRow, sample_index, angle_deg, raw_angle_deg, pattern, mu, sigma, phase_start,
-                       phase_end, flags, filter_ns, timing_ns, masking_ns, model_ns, safety_ns, total_ns);
+                       phase_end, flags, filter_ns, timing_ns, masking_ns, model_ns, safety_ns, total_ns, cpu_ns);
   m.attr("prediction_dtype") = py::dtype::of<PredictionRow>();
   m.attr("SCHEMA_VERSION") = kBundleSchemaVersion;
   py::dict fl;

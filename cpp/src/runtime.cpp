@@ -5,11 +5,19 @@
 #include <limits>
 #include <string>
 
+#include <time.h>
+
 namespace gaitcast {
 
 namespace {
 std::int64_t ns_between(Runtime::Clock::time_point a, Runtime::Clock::time_point b) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(b - a).count();
+}
+
+std::int64_t thread_cpu_ns() {
+  timespec ts{};
+  ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
 std::size_t find_output(const ort::Session& s, const BundleModel& m, const std::string& name, std::size_t size) {
@@ -45,10 +53,11 @@ void StageHistograms::record(const StageTimes& t) {
   model.record(t.model_ns);
   safety.record(t.safety_ns);
   total.record(t.total_ns);
+  cpu.record(t.cpu_ns);
 }
 
 void StageHistograms::reset() {
-  filter.reset(); timing.reset(); masking.reset(); model.reset(); safety.reset(); total.reset();
+  filter.reset(); timing.reset(); masking.reset(); model.reset(); safety.reset(); total.reset(); cpu.reset();
 }
 
 Runtime::Runtime(Bundle bundle, std::shared_ptr<ort::Library> lib, const ort::SessionConfig& cfg)
@@ -93,6 +102,7 @@ void Runtime::reset() {
   samples_seen_ = 0;
   next_boundary_ = static_cast<std::uint64_t>(L_ - 1);
   pending_filter_ns_ = 0;
+  pending_filter_cpu_ns_ = 0;
   counters_ = {};
   hist_.reset();
 }
@@ -107,11 +117,13 @@ std::size_t Runtime::process(const float* rows, std::size_t n, std::vector<Predi
     const std::size_t m = static_cast<std::size_t>(
         std::min<std::uint64_t>({static_cast<std::uint64_t>(n - pos), to_boundary, EmgPreprocessor::kChunk}));
     const auto t0 = Clock::now();
+    const std::int64_t c0 = thread_cpu_ns();
     const float* src = rows + pos * static_cast<std::size_t>(C_);
     quality_.scan(src, m);
     pre_.process(src, scratch_.data(), m);
     ring_.push(scratch_.data(), m);
     pending_filter_ns_ += ns_between(t0, Clock::now());
+    pending_filter_cpu_ns_ += thread_cpu_ns() - c0;
     samples_seen_ += m;
     pos += m;
     if (samples_seen_ == next_boundary_ + 1) {
@@ -130,6 +142,7 @@ void Runtime::predict(Prediction& p) {
   p.sample_index = static_cast<std::int64_t>(next_boundary_);
   p.times.filter_ns = pending_filter_ns_;
   pending_filter_ns_ = 0;
+  const std::int64_t cpu0 = thread_cpu_ns();
 
   auto t = Clock::now();
   ring_.copy_window(window_buf_.data());
@@ -179,6 +192,8 @@ void Runtime::predict(Prediction& p) {
   auto t4 = Clock::now();
   p.times.safety_ns = ns_between(t3, t4);
   p.times.total_ns = p.times.filter_ns + p.times.timing_ns + p.times.masking_ns + p.times.model_ns + p.times.safety_ns;
+  p.times.cpu_ns = pending_filter_cpu_ns_ + (thread_cpu_ns() - cpu0);
+  pending_filter_cpu_ns_ = 0;
 
   ++counters_.predictions;
   if (p.flags & flags::kHeld) ++counters_.held;

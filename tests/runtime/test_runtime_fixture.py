@@ -39,7 +39,8 @@ def test_any_block_split_matches_the_offline_pipeline(name):
                                       "safety_ns", "total_ns"}
     assert (p["total_ns"] >= p["model_ns"]).all() and (p["model_ns"] > 0).all()
     h = rt.histograms()
-    assert set(h) == {"filter", "timing", "masking", "model", "safety", "total"}
+    assert set(h) == {"filter", "timing", "masking", "model", "safety", "total", "cpu"}
+    assert (p["cpu_ns"] > 0).all()
     assert h["total"]["count"] == rt.counters()["predictions"]
     assert h["total"]["p50_ns"] <= h["total"]["p99_ns"] <= h["total"]["p999_ns"] <= h["total"]["max_ns"]
 

@@ -27,6 +27,9 @@ struct StageTimes {
   std::int64_t model_ns = 0;    // main model
   std::int64_t safety_ns = 0;   // angle reconstruction + safety
   std::int64_t total_ns = 0;    // sum of the above
+  // Thread CPU time of the same work (CLOCK_THREAD_CPUTIME_ID): what the hop costs without the time
+  // the thread was preempted, so it is comparable across loaded and quiet machines.
+  std::int64_t cpu_ns = 0;
 };
 
 struct Prediction {

@@ -35,7 +35,7 @@ struct RuntimeCounters {
 };
 
 struct StageHistograms {
-  LatencyHistogram filter, timing, masking, model, safety, total;
+  LatencyHistogram filter, timing, masking, model, safety, total, cpu;
   void record(const StageTimes& t);
   void reset();
 };
@@ -92,7 +92,7 @@ class Runtime {
   std::vector<float> slice_buf_;   // C x L
   std::uint64_t samples_seen_ = 0;
   std::uint64_t next_boundary_;    // sample index of the next window end
-  std::int64_t pending_filter_ns_ = 0;
+  std::int64_t pending_filter_ns_ = 0, pending_filter_cpu_ns_ = 0;
   RuntimeCounters counters_;
   StageHistograms hist_;
 };

@@ -23,6 +23,10 @@ def register(sub) -> None:
     p.add_argument("--channels", type=int, default=8)
     p.add_argument("--fs", type=float, default=1200.0, help="sampling rate, Hz (window = 1 s = fs samples)")
     p.add_argument("--bundle", help="measure this bundle instead of the generated 8 x 1200 models")
+    p.add_argument("--run", help="measure a trained run (exported here) instead of random weights")
+    p.add_argument("--data", help="a recording (dataset) to feed; with --int8 its knee angle gives the "
+                                  "accuracy cost (RMSE of float32 vs int8 against the true angle)")
+    p.add_argument("--recording", help="SUBJECT/TRIAL in --data (default: the first)")
     p.add_argument("--int8", action="store_true",
                    help="also export an int8-quantised bundle of the same models and measure it side by side")
     add_json_arg(p)
@@ -91,12 +95,12 @@ def _python_hops(man, raw, run_timing, run_model, hops: int):
     ring = np.zeros((L, C), np.float32)
     x = pre.process(raw[:L])
     ring[:] = x
-    pos, times = L, []
+    pos, times, cpu = L, [], []
     lo, hi = man["safety"]["min_angle_deg"], man["safety"]["max_angle_deg"]
     for _ in range(hops + 5):
         if pos + S > len(raw):
             pos = 0
-        t0 = time.perf_counter_ns()
+        t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         blk = pre.process(raw[pos:pos + S])
         ring = np.concatenate([ring[S:], blk])
         win = np.ascontiguousarray(ring.T)[None]
@@ -105,9 +109,10 @@ def _python_hops(man, raw, run_timing, run_model, hops: int):
         g, amp = run_model(inp)
         angle = min(max(float(amp[0, 0]) * float(g[0, 0]) + float(amp[0, 1]), lo), hi)
         times.append(time.perf_counter_ns() - t0)
+        cpu.append(time.thread_time_ns() - c0)
         pos += S
     del angle
-    return times[5:]
+    return times[5:], cpu[5:]
 
 
 def _cpp_hops(bundle, raw, hops: int):
@@ -134,6 +139,7 @@ def _cpp_hops(bundle, raw, hops: int):
 
 def run(args) -> int:
     import json
+    import os
     import tempfile
     from pathlib import Path
 
@@ -146,8 +152,24 @@ def run(args) -> int:
     pin_one_core()
     tmp = tempfile.TemporaryDirectory(prefix="gaitcast-bench-")
     model = timing = None
+    rec = None
+    if args.data:
+        from gaitcast.cli.cmd_predict import _pick
+        from gaitcast.data.loaders import load_dataset
+
+        rec = _pick(load_dataset(args.data), args.recording)
     if args.bundle:
         bundle = Path(args.bundle)
+    elif args.run:
+        from gaitcast.export import export_run
+        from gaitcast.training.run import load_run
+
+        bundle = Path(tmp.name) / "bundle"
+        print(f"bench runtime: exporting {args.run} ...", flush=True)
+        export_run(args.run, bundle)
+        if args.int8:
+            export_run(args.run, Path(tmp.name) / "int8", int8=True)
+        timing, model = load_run(args.run).export_modules()
     else:
         bundle = Path(tmp.name) / "bundle"
         print(f"bench runtime: exporting randomly initialised {args.channels} x {int(round(args.fs))} models ...", flush=True)
@@ -157,7 +179,11 @@ def run(args) -> int:
             _make_bundle(Path(tmp.name) / "int8", args.channels, args.fs, raw, int8=True)
     man = json.loads((bundle / "manifest.json").read_text())
     C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
-    if args.bundle:
+    if rec is not None:
+        from gaitcast.predict import recording_for_bundle
+
+        raw = recording_for_bundle(rec, man)
+    elif args.bundle or args.run:
         raw = _raw(C, float(man["fs_hz"]))
 
     recs, call_ns = _cpp_hops(bundle, raw, args.hops)
@@ -173,7 +199,7 @@ def run(args) -> int:
     so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     ts = ort.InferenceSession(str(bundle / "timing.onnx"), so, providers=["CPUExecutionProvider"])
     ms = ort.InferenceSession(str(bundle / "model.onnx"), so, providers=["CPUExecutionProvider"])
-    ort_ns = _python_hops(man, raw, lambda w: ts.run(None, {"window": w})[0],
+    ort_ns, ort_cpu = _python_hops(man, raw, lambda w: ts.run(None, {"window": w})[0],
                           lambda x: ms.run(None, {"window": x}), args.ref_hops)
     torch_ns = None
     if model is not None:
@@ -181,7 +207,7 @@ def run(args) -> int:
 
         torch.set_num_threads(1)
         with torch.inference_mode():
-            torch_ns = _python_hops(man, raw, lambda w: timing(torch.from_numpy(w)).numpy(),
+            torch_ns, torch_cpu = _python_hops(man, raw, lambda w: timing(torch.from_numpy(w)).numpy(),
                                     lambda x: tuple(t.numpy() for t in model(torch.from_numpy(x))), args.ref_hops)
 
     hop50, hop99, hop999, hopmax = (_pct(cpp["total"], q) for q in (50, 99, 99.9, 100))
@@ -192,6 +218,9 @@ def run(args) -> int:
     for s in STAGES:
         a = cpp[s]
         print(f"{s:<10}{_pct(a, 50):>10.3f}{_pct(a, 99):>10.3f}{_pct(a, 99.9):>10.3f}{_pct(a, 100):>10.3f}")
+    cpu_ms = recs["cpu_ns"] / 1e6
+    print(f"{'hop CPU':<10}{_pct(cpu_ms, 50):>10.3f}{_pct(cpu_ms, 99):>10.3f}{_pct(cpu_ms, 99.9):>10.3f}"
+          f"{_pct(cpu_ms, 100):>10.3f}   (thread CPU time of the hop: without preemption by other processes)")
     print(f"{'py call':<10}{_pct(call_ns, 50) / 1e6:>10.3f}{_pct(call_ns, 99) / 1e6:>10.3f}"
           f"{_pct(call_ns, 99.9) / 1e6:>10.3f}{_pct(call_ns, 100) / 1e6:>10.3f}   (Runtime.process from Python, incl. binding)")
     figures = {"channels": C, "window": L, "stride": S, "hops": int(len(recs)), "ref_hops": args.ref_hops,
@@ -199,33 +228,55 @@ def run(args) -> int:
                "stages": {s: {"p50_ms": _pct(cpp[s], 50), "p99_ms": _pct(cpp[s], 99), "p999_ms": _pct(cpp[s], 99.9),
                               "max_ms": _pct(cpp[s], 100)} for s in STAGES},
                "python_call_p50_ms": _pct(call_ns, 50) / 1e6,
+               "hop_cpu_p50_ms": _pct(cpu_ms, 50), "hop_cpu_p99_ms": _pct(cpu_ms, 99),
+               "onnxruntime_python_hop_cpu_p50_ms": _pct(ort_cpu, 50) / 1e6,
+               "load_average_1min": os.getloadavg()[0],
                "onnxruntime_python_hop_p50_ms": ort50, "onnxruntime_python_hop_p99_ms": _pct(ort_ns, 99) / 1e6,
                "speedup_vs_onnxruntime_python": ort50 / hop50,
                "onnxruntime_version": ort.__version__}
+    c50 = _pct(cpu_ms, 50)
     print(f"\nonnxruntime from Python: hop p50 {ort50:.3f} ms, p99 {_pct(ort_ns, 99) / 1e6:.3f} ms "
-          f"-> C++ runtime {ort50 / hop50:.2f}x faster at p50")
+          f"-> C++ runtime {ort50 / hop50:.2f}x faster at p50 (CPU time: {_pct(ort_cpu, 50) / 1e6:.3f} ms, "
+          f"{_pct(ort_cpu, 50) / 1e6 / c50:.2f}x)")
     if torch_ns is not None:
         t50 = _pct(torch_ns, 50) / 1e6
-        figures.update(torch_hop_p50_ms=t50, torch_hop_p99_ms=_pct(torch_ns, 99) / 1e6, speedup_vs_torch=t50 / hop50)
+        tc50 = _pct(torch_cpu, 50) / 1e6
+        figures.update(torch_hop_p50_ms=t50, torch_hop_p99_ms=_pct(torch_ns, 99) / 1e6, speedup_vs_torch=t50 / hop50,
+                       torch_hop_cpu_p50_ms=tc50, speedup_vs_torch_cpu=tc50 / c50)
         print(f"PyTorch eager (1 thread): hop p50 {t50:.3f} ms, p99 {_pct(torch_ns, 99) / 1e6:.3f} ms "
-              f"-> C++ runtime {t50 / hop50:.2f}x faster at p50")
+              f"-> C++ runtime {t50 / hop50:.2f}x faster at p50 (CPU time: {tc50:.3f} ms, {tc50 / c50:.2f}x)")
     else:
         figures.update(torch_hop_p50_ms=None, speedup_vs_torch=None)
         print("PyTorch eager: not measured (--bundle holds no torch modules)")
-    if args.int8 and model is not None:
+    if args.int8 and (Path(tmp.name) / "int8").is_dir():
         from gaitcast.predict import runtime_predict
 
         q, _ = _cpp_hops(Path(tmp.name) / "int8", raw, args.hops)
         q50, q99, qmax = (_pct(q["total_ns"] / 1e6, p) for p in (50, 99, 100))
+        qc50 = _pct(q["cpu_ns"] / 1e6, 50)
         a32 = runtime_predict(bundle, raw)["raw_angle_deg"]
         a8 = runtime_predict(Path(tmp.name) / "int8", raw)["raw_angle_deg"]
         dev = np.abs(a8.astype(float) - a32)
         figures["int8"] = {"hop_p50_ms": q50, "hop_p99_ms": q99, "hop_max_ms": qmax, "gain_p50": hop50 / q50,
-                           "angle_dev_vs_fp32_max_deg": float(dev.max()), "angle_dev_vs_fp32_mean_deg": float(dev.mean()),
-                           "note": "random weights: the deviation is not an accuracy figure; dRMSE needs a trained run"}
+                           "hop_cpu_p50_ms": qc50, "gain_cpu_p50": c50 / qc50,
+                           "angle_dev_vs_fp32_max_deg": float(dev.max()), "angle_dev_vs_fp32_mean_deg": float(dev.mean())}
         print(f"int8 bundle (same models): hop p50 {q50:.3f} ms, p99 {q99:.3f} ms, max {qmax:.3f} ms -> "
-              f"{hop50 / q50:.2f}x the float32 runtime at p50; angle deviation from float32 over the recording: "
-              f"max {dev.max():.3f} deg, mean {dev.mean():.3f} deg (random weights)")
+              f"{hop50 / q50:.2f}x the float32 runtime at p50 (CPU time p50 {qc50:.3f} ms, {c50 / qc50:.2f}x); angle deviation from float32 over the recording: "
+              f"max {dev.max():.3f} deg, mean {dev.mean():.3f} deg"
+              + ("" if args.run else " (random weights: not an accuracy figure)"))
+        if rec is not None and args.run:
+            p32 = runtime_predict(bundle, raw)
+            t = (p32["sample_index"] + man["window"]["horizon"]) / float(man["fs_hz"])
+            truth = np.interp(t, np.arange(len(rec.angle)) / rec.angle_fs, rec.angle)
+            ok = t <= (len(rec.angle) - 1) / rec.angle_fs
+            r32 = float(np.sqrt(np.mean((a32[ok] - truth[ok]) ** 2)))
+            r8 = float(np.sqrt(np.mean((a8[ok] - truth[ok]) ** 2)))
+            figures["int8"].update(rmse_fp32_deg=r32, rmse_int8_deg=r8, delta_rmse_deg=r8 - r32,
+                                   test=f"{rec.subject}/{rec.trial}", predictions=int(ok.sum()))
+            print(f"accuracy on {rec.subject}/{rec.trial} ({int(ok.sum())} predictions, raw model angle vs the "
+                  f"true angle {man['window']['horizon']} samples ahead): RMSE float32 {r32:.3f} deg, int8 {r8:.3f} deg, "
+                  f"dRMSE {r8 - r32:+.3f} deg")
+    print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     goals = [("p50 <= 1.0 ms", hop50 <= 1.0), ("p99 <= 1.5 ms", hop99 <= 1.5)]
     if figures["speedup_vs_torch"] is not None:
         goals.append(("speedup vs torch >= 2.5x", figures["speedup_vs_torch"] >= 2.5))
