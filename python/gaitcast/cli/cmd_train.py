@@ -1,0 +1,68 @@
+"""`gaitcast train`: steps 1-3 (timing predictor, model, fine-tuning on a target) into a run folder."""
+from __future__ import annotations
+
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train", help="train the timing predictor and a model into a run folder",
+                       description="Train on a dataset (any supported format). With --target SUBJECT the "
+                       "subject is held out: the others train steps 1-2, the start of its data fine-tunes "
+                       "(step 3), the rest is left unseen for testing.")
+    p.add_argument("--data", required=True, help="dataset: native folder, UCI file/folder, CSV or C3D")
+    p.add_argument("--format", default=None, help="dataset format (default: detected)")
+    p.add_argument("--out", required=True, help="run folder to write (created)")
+    p.add_argument("--config", help="TOML file overriding training/defaults.toml")
+    p.add_argument("--model", help="proposed, stcnn (baseline), lstm, tcn, transformer, timesnet, adabn")
+    p.add_argument("--variant", help="switches of the proposed model, e.g. A,B,C or A,C or none")
+    p.add_argument("--epochs", type=int, help="epochs of steps 1 and 2 (early stopping still applies)")
+    p.add_argument("--seed", type=int, help="random seed (runs are deterministic for a seed on CPU)")
+    p.add_argument("--target", help="subject to hold out and fine-tune on (step 3)")
+    p.add_argument("--subjects", help="comma-separated subjects to use (default: all)")
+    p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                   help="override any config key, e.g. --set optim.lr=0.001 (repeatable)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run from its checkpoints")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from gaitcast.data import load_dataset
+    from gaitcast.errors import ConfigError
+    from gaitcast.training.config import load_config, parse_set
+    from gaitcast.training.run import split_target, train_pipeline
+
+    over = parse_set(args.set)
+    if args.model:
+        over.setdefault("model", {})["name"] = args.model
+    if args.variant:
+        over.setdefault("model", {})["variant"] = args.variant
+    if args.epochs is not None:
+        over.setdefault("main", {})["epochs"] = args.epochs
+        over.setdefault("timing", {})["epochs"] = args.epochs
+    if args.seed is not None:
+        over.setdefault("optim", {})["seed"] = args.seed
+    if args.target:
+        over.setdefault("finetune", {})["target"] = args.target
+    cfg = load_config(args.config, over)
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.resume:
+        raise ConfigError(f"run folder {out} already exists and is not empty; choose a new --out, "
+                          "or pass --resume to continue it")
+    ds = load_dataset(args.data, format=args.format)
+    if args.subjects:
+        ds = ds.select(subjects=[s.strip() for s in args.subjects.split(",") if s.strip()])
+    log = (lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    target = cfg["finetune"]["target"] or None
+    if target:
+        train, calib, test = split_target(ds, target, cfg)
+        log(f"target {target}: {len(calib)} calibration part(s), {len(test)} recording(s) left for testing")
+    else:
+        train, calib = list(ds), []
+    run_ = train_pipeline(train, calib, cfg, out=out, resume=args.resume, progress=not args.quiet, log=log)
+    for step, res in run_.steps.items():
+        print(f"{step}: {res}")
+    print(f"run written to {out}")
+    return 0
