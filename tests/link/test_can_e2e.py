@@ -37,10 +37,12 @@ def test_virtual_bus_tracks_through_gear_ratio_and_offset(profile):
             assert sim.actuator.motor_mode == 0
 
 
-def test_slcan_pty_adapter_and_candump_log(tmp_path):
+@pytest.mark.parametrize("profile", ["legacy", "cubemars_v3"])
+def test_slcan_pty_adapter_and_candump_log(tmp_path, profile):
     path, log = str(tmp_path / "slcan"), tmp_path / "traffic.log"
-    with Simulator("can", interface="slcan", pty_link=path, candump_log=str(log)) as sim:
-        with open_link(f"can:slcan:{path}") as link:
+    with Simulator("can", interface="slcan", pty_link=path, candump_log=str(log),
+                   profile=profile) as sim:
+        with open_link(f"can:slcan:{path}", profile=profile) as link:
             assert link.enable().state == P.ACTIVE
             tel = drive(link, 20, 15.0)
             assert len(tel) == 20

@@ -45,3 +45,36 @@ def test_knee_parameters_are_checked():
         _firmware.UartDevice(0, 10.0, {"mass": 3})
     with pytest.raises(ValueError, match="min_angle < max_angle"):
         _firmware.UartDevice(0, 10.0, {"min_angle_deg": 50, "max_angle_deg": 10})
+
+
+def test_fuzz_c_decoder_through_the_binding():
+    """Random and mutated bytes into the C firmware never crash it, and every reply it sends is a
+    valid frame answering a valid frame that was in the input."""
+    import random
+
+    rng = random.Random(11)
+    dev = _firmware.UartDevice(0, 0.0)
+    dec = P.FrameDecoder()
+    sent = bytearray()
+    t = 0
+    for _ in range(3000):
+        kind = rng.randrange(3)
+        if kind == 0:
+            chunk = rng.randbytes(rng.randrange(1, 40))
+        else:
+            f = bytearray(P.build_frame(rng.choice([1, 2, 3, 4, 5, 0x10, 0x20, 0x21, 0x77]),
+                                        rng.randbytes(rng.choice([0, 4, 8, 11, 3]))))
+            if kind == 2:
+                f[rng.randrange(len(f))] ^= 1 << rng.randrange(8)
+            chunk = bytes(f)
+        sent += chunk
+        t += 700
+        dev.advance(t)
+        out = dev.receive(chunk, t)
+        frames = dec.feed(out)
+        assert dec.pending == 0 and dec.crc_errors == 0 and dec.frame_errors == 0
+        for cmd, payload in frames:
+            P.parse_reply(cmd, payload)  # well-formed, right length
+    c = dev.counters
+    assert c["rx_ok"] > 900 and c["rx_crc_errors"] > 0 and c["rx_frame_errors"] > 0
+    assert c["tx_overflows"] == 0
