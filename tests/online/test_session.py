@@ -93,9 +93,11 @@ def test_faults_are_detected_handled_and_logged(tmp_path):
     assert "source_stall" in ev and "hold" in ev and "source_resumed" in ev
     held = act == "held"
     assert held.sum() >= 3 and np.all(c["flags"][held].astype(int) & 8)
-    i0 = int(np.flatnonzero(held)[0])
-    prev_sent = np.flatnonzero((act == "sent") & (np.arange(len(act)) < i0))[-1]
-    assert np.all(c["angle_deg"][held][:3] == c["angle_deg"][prev_sent])   # the same angle, no jump
+    # Each hold repeats the target sent just before it (rows are in send order): no jump.
+    out = np.flatnonzero((act == "sent") | held)
+    for a, b in zip(out[:-1], out[1:]):
+        if held[b]:
+            assert c["angle_deg"][b] == c["angle_deg"][a]
     reasons = [e.get("reason", "") for e in log.meta["events"] if e["kind"] == "safe_state"]
     assert any("source stalled" in r for r in reasons)
     assert "nack" not in " ".join(str(e) for e in log.meta["events"] if e["t_us"] < log.meta["events"][ev.index("safe_state")]["t_us"])

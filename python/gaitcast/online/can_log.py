@@ -49,7 +49,10 @@ def log_bus_traffic(link, path) -> None:
     """Wrap `link.bus` so its traffic goes to `path` in candump .log format."""
     import can
 
+    from pathlib import Path
+
     bus = getattr(link, "bus", None)
     if bus is None:
         return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     link.bus = _LoggingBus(bus, can.CanutilsLogWriter(str(path), channel="can0"))

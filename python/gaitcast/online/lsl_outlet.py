@@ -28,7 +28,7 @@ class LslReplay:
                  block_ms: float = 10.0, lsl_config=None, units: str | None = None):
         pylsl = import_pylsl(lsl_config)
         self.recording, self.name, self.speed, self.block_ms = recording, name, speed, block_ms
-        self.units = units or recording.meta.get("emg_units", "V")
+        self.units = units or recording.meta.get("emg_units") or recording.meta.get("units") or "V"
         info = pylsl.StreamInfo(name, "EMG", recording.n_channels, recording.emg_fs,
                                 pylsl.cf_float32, f"gaitcast-{name}-{recording.key}")
         _describe(info, recording.channels, self.units)

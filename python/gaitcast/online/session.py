@@ -59,12 +59,14 @@ class OnlineSession:
         self.duration_s, self.margin_ms, self.progress = duration_s, margin_ms, progress
         self.device_log = device_log
         self.realtime_priority = realtime_priority
+        self.warmup_ms = self._warm_up()
         truth = source.true_angle()
         self._truth = None if truth is None else (np.asarray(truth[0], float), float(truth[1]))
         self.log = SessionLogWriter(log_dir, {
             "bundle": str(getattr(runtime, "bundle", "")), "source": source.name, "sink": sink.spec,
             "channels": list(source.channels), "fs_hz": self.fs, "horizon_ms": self.horizon_ms,
-            "period_ms": self.period_ms, "policy": vars(self.policy), **(meta or {})})
+            "period_ms": self.period_ms, "policy": vars(self.policy), "warmup_worst_hop_ms": self.warmup_ms,
+            **(meta or {})})
         self.state = P.WARMUP
         self._lock = threading.RLock()          # state, pending, counters
         self._log_lock = threading.Lock()
@@ -85,6 +87,20 @@ class OnlineSession:
         self._device_faults_seen = 0
 
     # ---- helpers -----------------------------------------------------------------------------
+
+    def _warm_up(self, hops: int = 4) -> float:
+        """Run the models a few times on noise, then reset the runtime: ONNX Runtime's first
+        inferences allocate and are many times slower, and a slow first cycle after ENABLE would
+        trip the device's watchdog. Returns the slowest warm-up hop in ms."""
+        rng = np.random.default_rng(0)
+        n = self.L + hops * self.S
+        x = (rng.standard_normal((n, len(self.source.channels))) * 1e-3).astype(np.float32)
+        t0 = time.perf_counter()
+        preds = self.rt.process(x)
+        worst = float(np.max(preds["total_ns"])) / 1e6 if len(preds) else (time.perf_counter() - t0) * 1e3
+        self.rt.reset()
+        self.rt.reset_histograms()
+        return worst
 
     def event(self, kind: str, t_us: int | None = None, **detail) -> None:
         self.counters[f"event_{kind}"] += 1

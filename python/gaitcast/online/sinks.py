@@ -58,7 +58,11 @@ class TargetSink:
         if can_log is not None and self.is_can:
             from gaitcast.online.can_log import log_bus_traffic
 
-            log_bus_traffic(self.link, can_log)
+            try:
+                log_bus_traffic(self.link, can_log)
+            except OSError as exc:
+                self.link.close()
+                raise SinkError(f"cannot write the CAN log {can_log}: {exc}") from exc
 
     @property
     def has_device(self) -> bool:

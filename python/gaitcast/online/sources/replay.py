@@ -63,7 +63,8 @@ class ReplaySource(Source):
         self.name = name or f"replay:{recording.key}"
         self.channels = tuple(recording.channels)
         self.fs = float(recording.emg_fs)
-        self.units = recording.meta.get("emg_units", "") if isinstance(recording.meta, dict) else ""
+        meta = recording.meta if isinstance(recording.meta, dict) else {}
+        self.units = meta.get("emg_units") or meta.get("units") or ""
         self.speed = float(speed)
         self.block = max(1, int(round(block_ms * self.fs / 1000.0)))
         i0 = int(round(start_s * self.fs))

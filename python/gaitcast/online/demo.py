@@ -1,0 +1,188 @@
+"""`gaitcast demo`: the whole online system on the embedded synthetic default, no hardware.
+
+    synthetic data -> train timing predictor + proposed model + baseline on all subjects but one
+    (fine-tuned on the held-out subject's calibration trial, as in the paper's online test)
+    -> offline accuracy on the held-out subject -> export the proposed model as a bundle
+    -> firmware simulator on a pseudo-terminal -> stream the held-out test trial in real time
+    through the C++ runtime loop -> targets over the link -> telemetry -> report.md + summary.json
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gaitcast.online.metrics import accuracy
+
+
+@dataclass
+class DemoPlan:
+    subjects: int
+    speeds: tuple
+    trials: int
+    duration_s: float
+    timing_epochs: int
+    main_epochs: int
+    finetune_epochs: int
+    max_windows: int
+    stream_s: float | None     # None: the whole held-out test trial
+    seed: int = 0
+
+
+QUICK = DemoPlan(subjects=4, speeds=(3.0,), trials=2, duration_s=30.0, timing_epochs=3, main_epochs=4,
+                 finetune_epochs=2, max_windows=120, stream_s=20.0)
+FULL = DemoPlan(subjects=6, speeds=(2.5, 3.5), trials=2, duration_s=45.0, timing_epochs=8,
+                main_epochs=10, finetune_epochs=4, max_windows=300, stream_s=None)
+
+
+class Progress:
+    def __init__(self, total: int, out=print):
+        self.total, self.k, self.t0, self.out = total, 0, time.monotonic(), out
+
+    def stage(self, text: str) -> None:
+        self.k += 1
+        self.out(f"[{self.k}/{self.total} {time.monotonic() - self.t0:6.1f} s] {text}", flush=True)
+
+    def note(self, text: str) -> None:
+        self.out(f"    {text}", flush=True)
+
+
+def _config(plan: DemoPlan, model: str, target: str):
+    from gaitcast.training.config import load_config
+
+    over = {"model": {"name": model}, "optim": {"seed": plan.seed, "threads": 1},
+            "data": {"max_windows": plan.max_windows},
+            "timing": {"epochs": plan.timing_epochs}, "main": {"epochs": plan.main_epochs},
+            "finetune": {"target": target, "epochs": plan.finetune_epochs}}
+    return load_config(overrides=over)
+
+
+def _offline(run, recs) -> dict:
+    """Accuracy of a trained run on the held-out subject's test recordings (eqs. 10-12)."""
+    from gaitcast.data.labels import angle_on_emg_timeline
+    from gaitcast.training.run import predict
+
+    p_all, t_all = [], []
+    for rec in recs:
+        pr = predict(run, rec)
+        truth = angle_on_emg_timeline(rec)
+        ok = pr["label_index"] < truth.size
+        p_all.append(pr["angle"][ok])
+        t_all.append(truth[pr["label_index"][ok]])
+    return accuracy(np.concatenate(p_all), np.concatenate(t_all))
+
+
+def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print) -> dict:
+    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
+    from gaitcast.data import save_dataset
+    from gaitcast.data import synth
+    from gaitcast.export import export_run
+    from gaitcast.online.report import json_clean, write_report
+    from gaitcast.online.session import OnlineSession
+    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.online.sinks import TargetSink
+    from gaitcast.online.sources import ReplaySource
+    from gaitcast.runtime import Runtime
+    from gaitcast.training.run import split_target, train_pipeline
+
+    plan = QUICK if quick else FULL
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    pr = Progress(8, print_fn)
+    t_start = time.monotonic()
+
+    pr.stage(f"synthetic data: {plan.subjects} subjects x {len(plan.speeds)} speed(s) x {plan.trials} "
+             f"trials x {plan.duration_s:g} s")
+    ds = synth.generate(subjects=plan.subjects, speeds=plan.speeds, trials=plan.trials,
+                        duration_s=plan.duration_s, seed=plan.seed)
+    save_dataset(ds, out / "data")
+    target = ds.subjects()[-1]
+    cfg_p = _config(plan, "proposed", target)
+    train, calib, test = split_target(ds, target, cfg_p)
+    test = [r for r in test if all(r.key != c.key for c in calib)] or test
+    pr.note(f"held-out subject {target}: calibration {', '.join(r.key for r in calib)}; "
+            f"test {', '.join(r.key for r in test)}")
+
+    runs = {}
+    for k, (name, label) in enumerate((("proposed", "proposed model (A,B,C) + timing predictor"),
+                                       ("stcnn", "baseline (spatio-temporal CNN)"))):
+        pr.stage(f"train the {label} on {len(train)} recordings, fine-tune on {target}")
+        cfg = _config(plan, name, target)
+        t0 = time.monotonic()
+        runs[name] = train_pipeline(train, calib, cfg, out=out / "runs" / name, progress=False,
+                                    log=pr.note)
+        pr.note(f"trained in {time.monotonic() - t0:.1f} s")
+
+    pr.stage(f"offline accuracy on the held-out subject {target}")
+    acc = {name: _offline(run, test) for name, run in runs.items()}
+    for name, a in acc.items():
+        pr.note(f"{name:9s} RMSE {a['rmse']:.2f} deg  NRMSE {a['nrmse']:.3f}  R2 {a['r2']:.3f}")
+
+    pr.stage("export the proposed model as a bundle (ONNX + manifest)")
+    parity = export_run(out / "runs" / "proposed", out / "bundle", overwrite=True,
+                        data_raw=test[0].emg[: int(10 * test[0].emg_fs)])
+    pr.note(f"bundle {out / 'bundle'}; ONNX vs torch max deviation {json.dumps(parity, default=str)[:160]}")
+
+    pr.stage(f"start the exoskeleton simulator ({link}, wire-time emulation) on a pseudo-terminal")
+    sim = SimulatorProcess(out / "device", SimOptions(link=link))
+    pr.note(f"simulator on {sim.pty} -> sink {sim.sink_spec}" + (f"; {sim.realtime}" if sim.realtime else ""))
+
+    rec = test[0]
+    dur = plan.stream_s if plan.stream_s is not None else rec.duration_s
+    pr.stage(f"stream {rec.key} in real time ({dur:.0f} s) through the C++ loop to the exoskeleton")
+    rt = Runtime(out / "bundle")
+    sink = None
+    try:
+        sink = TargetSink(sim.sink_spec, can_log=out / "session" / "can.log" if link == "can" else None)
+        session = OnlineSession(rt, ReplaySource(rec, speed=1.0, duration_s=dur), sink, out / "session",
+                                device_log=sim.target_log, progress=pr.note,
+                                meta={"command": "gaitcast demo", "recording": rec.key})
+        s = session.run()
+    finally:
+        if sink is not None:
+            sink.close()
+        device = sim.stop()
+
+    pr.stage("report: figures, report.md, summary.json")
+    extra = {
+        "rmse_proposed": acc["proposed"]["rmse"], "nrmse_proposed": acc["proposed"]["nrmse"],
+        "r2_proposed": acc["proposed"]["r2"], "rmse_baseline": acc["stcnn"]["rmse"],
+        "nrmse_baseline": acc["stcnn"]["nrmse"], "r2_baseline": acc["stcnn"]["r2"],
+        "held_out_subject": target, "streamed_recording": rec.key, "link": link, "quick": quick,
+        "loop": s.get("loop", {}), "device": {k: v for k, v in device.items() if not isinstance(v, (dict, list))},
+        "demo_seconds": round(time.monotonic() - t_start, 1),
+    }
+    md = "\n".join([
+        "## Proposed model vs baseline on the held-out subject (offline, every window of its test trial)", "",
+        f"Held-out subject **{target}**, trained on the other {plan.subjects - 1} subjects and fine-tuned on "
+        f"its calibration trial ({', '.join(r.key for r in calib)}).", "",
+        "| model | RMSE (deg) | NRMSE | R² |", "|---|---|---|---|",
+        f"| proposed (A,B,C) | {acc['proposed']['rmse']:.2f} | {acc['proposed']['nrmse']:.3f} | {acc['proposed']['r2']:.3f} |",
+        f"| baseline (ST-CNN) | {acc['stcnn']['rmse']:.2f} | {acc['stcnn']['nrmse']:.3f} | {acc['stcnn']['r2']:.3f} |",
+        "", f"Demo settings: {'--quick' if quick else 'default'} ({plan}).", ""])
+    summary = write_report(out / "session", out, extra_md=md, extra_summary=extra)
+    (out / "summary.json").write_text(json.dumps(json_clean(summary), indent=2) + "\n")
+    return summary
+
+
+def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
+    def f(v, nd=2):
+        return "n/a" if v is None or v != v else f"{v:.{nd}f}"
+
+    print_fn("")
+    print_fn(f"gaitcast demo summary ({out_dir}/report.md)")
+    print_fn(f"  accuracy on held-out subject {s['held_out_subject']} (offline):")
+    print_fn(f"    proposed  RMSE {f(s['rmse_proposed'])} deg  NRMSE {f(s['nrmse_proposed'], 3)}  R2 {f(s['r2_proposed'], 3)}")
+    print_fn(f"    baseline  RMSE {f(s['rmse_baseline'])} deg  NRMSE {f(s['nrmse_baseline'], 3)}  R2 {f(s['r2_baseline'], 3)}")
+    print_fn(f"    online (targets sent) RMSE {f(s['rmse_online'])} deg")
+    print_fn(f"  end-to-end latency (sample arrival -> device {s['e2e_ends_at']}): p50 {f(s['e2e_p50_ms'], 3)} ms, "
+             f"p99 {f(s['e2e_p99_ms'], 3)} ms, max {f(s['e2e_max_ms'], 3)} ms")
+    print_fn(f"  lead time (horizon {s['horizon_ms']:g} ms - latency): {f(s['lead_time_ms'])} ms "
+             f"(worst {f(s['lead_time_min_ms'])} ms)")
+    print_fn(f"  missed deadlines {s['missed_deadlines']}; targets sent {s['targets_sent']}, "
+             f"telemetry received {s['telemetry_received']}; send jitter |p99| "
+             f"{f(s['send_jitter_ms']['p99'], 3)} ms")
+    print_fn(f"  total demo time {s['demo_seconds']} s")
