@@ -204,3 +204,11 @@ def test_frame_log_and_target_log_files(tmp_path, pty_path, link_for):
     assert sum(",rx,0x10," in x for x in lines) == 5 and sum(",tx,0x90," in x for x in lines) == 5
     recs = TargetLog.read(tl)
     assert [r["seq"] for r in recs] == [1, 2, 3, 4, 5]
+
+
+def test_clock_offset_estimate_on_a_shared_clock_is_near_zero(uart_sim, pty_path, link_for):
+    uart_sim()
+    link = link_for(f"uart:{pty_path}")
+    # Host and simulator share CLOCK_MONOTONIC: the PING estimate must find (almost) no offset;
+    # its error is bounded by half the best round trip.
+    assert abs(link.clock_offset_us(samples=8)) < 20_000
