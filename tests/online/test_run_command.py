@@ -1,0 +1,63 @@
+"""`gaitcast run` as a lab runs it: SIGTERM mid-session ends cleanly (DISABLE, log flushed,
+summary printed), and a restart sends only targets computed from its own, fresh data."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from session_fixtures import BUNDLE, bundle_recording, need_runtime, save_recording
+from gaitcast.online.clock import WRAP, now_us
+from gaitcast.online.session_log import load_session
+
+
+def _gaitcast(*args):
+    env = {k: v for k, v in os.environ.items() if k != "LSLAPICFG"}
+    return subprocess.Popen([sys.executable, "-m", "gaitcast", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def test_sigterm_then_restart(tmp_path):
+    need_runtime()
+    from gaitcast.link import open_link
+    from gaitcast.online.device_log import read_target_log
+    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+
+    data = save_recording(bundle_recording(repeats=2), tmp_path / "data")
+    sim = SimulatorProcess(tmp_path / "sim", SimOptions(link="uart"))
+    try:
+        common = ["--bundle", str(BUNDLE), "--source", f"replay:{data}", "--sink", sim.sink_spec,
+                  "--device-log", str(sim.target_log), "--quiet"]
+        p = _gaitcast("run", *common, "--log", str(tmp_path / "s1"))
+        time.sleep(3.0)
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=30)
+        assert p.returncode == 0, err
+        assert "session:" in out and "end-to-end latency" in out
+        meta = json.loads((tmp_path / "s1" / "session.json").read_text())
+        assert meta["summary"]["end_reason"] == "stopped by signal"
+        assert len(load_session(tmp_path / "s1")) == meta["summary"]["targets_sent"] + \
+            meta["summary"]["stale"] + meta["summary"]["targets_held"] > 0
+        # The device was left disabled (IDLE), not tracking a last target.
+        link = open_link(sim.sink_spec)
+        assert link.get_status().state == 0
+        link.close()
+
+        t_restart = now_us()
+        p = _gaitcast("run", *common, "--log", str(tmp_path / "s2"), "--duration", "1.5")
+        out, err = p.communicate(timeout=60)
+        assert p.returncode == 0, err
+    finally:
+        dev = sim.stop()
+    assert dev.get("state") == 0
+    recs = read_target_log(sim.target_log)
+    second = [r for r in recs if (r["t_rx_us"] - t_restart) % WRAP < WRAP // 2]
+    assert len(second) >= 20
+    # Every target of the restarted session came from data that arrived in that session, at most
+    # about one period before the device received it: nothing stale from the first run.
+    age_ms = np.array([((r["t_rx_us"] - r["t_emg_us"]) % WRAP) / 1000 for r in second])
+    born_ms = np.array([((r["t_emg_us"] - t_restart) % WRAP) / 1000 for r in second])
+    assert np.all(born_ms < 60_000) and np.all(age_ms < 60)
