@@ -112,9 +112,12 @@ def run(args) -> int:
     bad = set(cases) - {"uart", "uart_wire", "slcan", "slcan_wire"}
     if bad:
         raise ConfigError(f"unknown case(s) {sorted(bad)}: use uart, uart_wire, slcan, slcan_wire")
-    figures: dict = {"n": args.n, "period_ms": args.period_ms, "goal_p99_ms": GOAL_P99_MS}
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    figures: dict = {"n": args.n, "period_ms": args.period_ms, "goal_p99_ms": GOAL_P99_MS,
+                     "load_avg_1min": load, "cpus": os.cpu_count()}
     print(f"gaitcast bench link: host send -> device receive, {args.n} targets every "
-          f"{args.period_ms:g} ms, simulator in its own process")
+          f"{args.period_ms:g} ms, simulator in its own process (load average {load:.2f} on "
+          f"{os.cpu_count()} CPUs: tails grow with other work on the machine)")
     print(f"{'case':12s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}   apply p99 ms")
     with tempfile.TemporaryDirectory(prefix="gaitcast-bench-link-") as tmp:
         for name in cases:
