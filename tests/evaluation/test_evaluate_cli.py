@@ -29,6 +29,9 @@ def test_evaluate_end_to_end_and_rerun(multi_trial, tmp_path, capsys):
     assert main(argv) == 0
     assert "12 skipped (finished before), 0 run" in capsys.readouterr().out
     assert main(["evaluate", "--out", str(out), "--report-only"]) == 0
+    (out / "results.json").unlink()
+    assert main(argv + ["--collect"]) == 0  # rebuilt from the store, nothing run
+    assert json.loads((out / "results.json").read_text())["cells"] == res["cells"]
 
 
 def test_grid_file_on_the_command_line(multi_trial, tmp_path):

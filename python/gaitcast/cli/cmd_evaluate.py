@@ -50,6 +50,8 @@ def register(sub) -> None:
     p.add_argument("--threads", type=int, default=1, help="threads per unit (torch/BLAS), default 1")
     p.add_argument("--no-retry-failed", action="store_true", help="leave units that failed before as failed")
     p.add_argument("--report-only", action="store_true", help="only rebuild report.md from EXP/results.json")
+    p.add_argument("--collect", action="store_true",
+                   help="run nothing: rebuild results.json/csv and report.md from the finished units in EXP")
     p.add_argument("--quiet", action="store_true", help="no per-unit progress lines")
     p.set_defaults(func=run)
 
@@ -72,7 +74,7 @@ def run(args) -> int:
     spec = grid.make_spec(toml, **{k: getattr(args, k) for k in keys})
     results, summary = run_experiment(spec, args.out, backend=args.backend, workers=args.workers,
                                       scheduler=args.scheduler, threads=args.threads, quiet=args.quiet,
-                                      retry_failed=not args.no_retry_failed)
+                                      retry_failed=not args.no_retry_failed, collect_only=args.collect)
     print(f"evaluate: {summary.total} units: {summary.skipped} skipped (finished before), "
           f"{summary.done} run, {len(summary.failed)} failed; {args.out}/results.json, {args.out}/report.md")
     if summary.failed:

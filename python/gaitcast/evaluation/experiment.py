@@ -12,7 +12,10 @@ from gaitcast.evaluation.store import Store
 
 def run_experiment(spec: grid.GridSpec, out, backend: str = "local", workers: int | None = None,
                    scheduler: str | None = None, threads: int = 1, quiet: bool = False,
-                   retry_failed: bool = True, report: bool = True) -> tuple[dict, RunSummary]:
+                   retry_failed: bool = True, report: bool = True, collect_only: bool = False
+                   ) -> tuple[dict, RunSummary]:
+    """Run the grid's unfinished units, then write results.json, results.csv and report.md from the
+    whole store. `collect_only`: run nothing, only rebuild those files (e.g. while a run goes on)."""
     from gaitcast.data import load_dataset
 
     out = Path(out)
@@ -24,8 +27,15 @@ def run_experiment(spec: grid.GridSpec, out, backend: str = "local", workers: in
         raise ConfigError("the grid is empty: check --models, --subjects and --target-trials")
     store = Store(out)
     store.write_json("grid.json", {"spec": grid.spec_dict(spec), "units": [u["hash"] for u in units]})
-    summary = run_units(units, store, backend, workers, scheduler, threads,
-                        Progress(len(units), quiet=quiet), retry_failed)
+    if collect_only:
+        summary = RunSummary("collect", len(units))
+        states = [store.state(u["hash"]) for u in units]
+        summary.skipped = states.count("done")
+        summary.failed = [(u, (store.status(u["hash"]) or {}).get("error")) for u, st in zip(units, states)
+                          if st == "failed"]
+    else:
+        summary = run_units(units, store, backend, workers, scheduler, threads,
+                            Progress(len(units), quiet=quiet), retry_failed)
     r0 = ds[0]
     header = {
         "dataset": {"path": str(Path(spec.data).resolve()), "format": spec.format, "fingerprint": fp,

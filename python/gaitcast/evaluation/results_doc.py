@@ -2,8 +2,9 @@
 
     python -m gaitcast.evaluation.results_doc experiments/results.toml --out docs/results.md
 
-The TOML lists the runs (`[[run]]` with title, exp, commands, and an optional findings file of
-hand-written prose with no numbers in it). For each run the document gets the exact commands, the
+The TOML lists the runs (`[[run]]` with title, exp, commands, `diagnostics = true` for the
+convergence and timing-predictor tables of gaitcast.evaluation.diagnostics on `timing_units`
+units, and an optional findings file of hand-written prose that quotes no number). For each run the document gets the exact commands, the
 report's tables, an automatic list of where the proposed model does not win, and the figures
 (copied next to the document).
 """
@@ -72,6 +73,11 @@ def render(doc: dict, base: Path, out: Path) -> str:
         lost = losses(v)
         lines += ["", "### Where the proposed model does not win", ""]
         lines += [f"- {s}" for s in lost] if lost else ["- nowhere in this grid (by mean RMSE over subjects)"]
+        if run.get("diagnostics"):
+            from gaitcast.evaluation.diagnostics import markdown
+            from gaitcast.evaluation.store import Store
+
+            lines += ["", "### Diagnostics", "", markdown(Store(exp), int(run.get("timing_units", 3)))]
         if run.get("findings"):
             lines += ["", (base / run["findings"]).read_text().strip()]
         slug = f"run{i + 1}"
