@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 
@@ -38,6 +39,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--joint-max", type=float, default=120.0, help="knee hard stop, degrees")
     p.add_argument("--target-log", metavar="CSV", help="per target: seq, t_emg_us, t_rx_us, t_apply_us")
     p.add_argument("--status", action="store_true", help="show a live status line on stderr")
+    p.add_argument("--realtime", action="store_true",
+                   help="run the loop under SCHED_FIFO (as firmware runs in interrupts), if allowed")
     p.add_argument("--summary-json", metavar="FILE", help="also write the exit summary as JSON")
     _faults_args(p)
 
@@ -65,6 +68,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--candump-log", metavar="LOG", help="log CAN traffic as candump .log")
     _common(c)
     return parser
+
+
+def set_realtime(priority: int = 10) -> str:
+    """SCHED_FIFO for this process: the loop sleeps in select() every millisecond, so it cannot
+    starve the machine. Returns what happened, for the log."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"real-time scheduling SCHED_FIFO priority {priority}"
+    except (AttributeError, PermissionError, OSError) as exc:
+        return f"real-time scheduling not allowed ({exc}); running at normal priority"
 
 
 def _ms(p: dict) -> str:
@@ -127,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     except (FaultError, ValueError, RuntimeError, OSError) as exc:
         print(f"gaitcast-sim: error: {exc}", file=sys.stderr)
         return 2
+    if args.realtime:
+        print(f"gaitcast-sim: {set_realtime()}", file=sys.stderr, flush=True)
     print(f"gaitcast-sim: {args.link} device on {sim.path}", flush=True)
 
     def _stop(signum, frame):

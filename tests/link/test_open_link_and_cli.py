@@ -70,8 +70,10 @@ def test_cli_can_duration_and_candump(tmp_path):
     log = tmp_path / "can.log"
     r = subprocess.run([sys.executable, "-m", "firmware_sim", "can", "--interface", "slcan",
                         "--pty-link", str(tmp_path / "s"), "--duration", "0.3",
-                        "--candump-log", str(log)], capture_output=True, text=True, timeout=30)
+                        "--candump-log", str(log), "--realtime"], capture_output=True, text=True,
+                       timeout=30)
     assert r.returncode == 0, r.stderr
+    assert "real-time scheduling" in r.stderr  # granted, or refused with the reason
     assert "gaitcast-sim summary" in r.stdout and log.exists()
 
 

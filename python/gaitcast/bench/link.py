@@ -25,6 +25,8 @@ def register(sub) -> None:
     p.add_argument("--period-ms", type=float, default=5.0, help="time between targets (default 5)")
     p.add_argument("--cases", default="uart,uart_wire,slcan,slcan_wire",
                    help="comma-separated subset of uart,uart_wire,slcan,slcan_wire")
+    p.add_argument("--realtime", action="store_true",
+                   help="run the simulator and the host loop under SCHED_FIFO (if allowed)")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -46,7 +48,7 @@ def _split_cores() -> tuple[set[int] | None, set[int] | None]:
     return {cores[0]}, {cores[1]}
 
 
-def _case(name: str, n: int, period_s: float, workdir: Path) -> dict:
+def _case(name: str, n: int, period_s: float, workdir: Path, realtime: bool = False) -> dict:
     from firmware_sim.logs import TargetLog
     from firmware_sim.simulator import SpawnedSimulator
     from gaitcast.errors import GaitcastError
@@ -61,6 +63,8 @@ def _case(name: str, n: int, period_s: float, workdir: Path) -> dict:
         spec = f"can:slcan:{link_path}"
     if name.endswith("_wire"):
         args.append("--wire-time" if name.startswith("uart") else "--frame-time")
+    if realtime:
+        args.append("--realtime")
     host_core, sim_core = _split_cores()
     sim = SpawnedSimulator(args, link_path)
     try:
@@ -119,9 +123,15 @@ def run(args) -> int:
           f"{args.period_ms:g} ms, simulator in its own process (load average {load:.2f} on "
           f"{os.cpu_count()} CPUs: tails grow with other work on the machine)")
     print(f"{'case':12s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}   apply p99 ms")
+    figures["realtime"] = False
+    if args.realtime:
+        from firmware_sim.cli import set_realtime
+        msg = set_realtime()
+        figures["realtime"] = msg.startswith("real-time")
+        print(f"host: {msg}")
     with tempfile.TemporaryDirectory(prefix="gaitcast-bench-link-") as tmp:
         for name in cases:
-            r = _case(name, args.n, args.period_ms / 1000, Path(tmp))
+            r = _case(name, args.n, args.period_ms / 1000, Path(tmp), args.realtime)
             lat = r["latency_ms"]
             ap = r["apply_ms"]["p99"] if r["apply_ms"] else float("nan")
             print(f"{name:12s} {lat['p50']:8.3f} {lat['p99']:8.3f} {lat['max']:8.3f}   {ap:.3f}")
