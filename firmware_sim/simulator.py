@@ -5,8 +5,9 @@
         ...
     sim.summary()
 
-`Simulator.spawn(...)` runs it in a subprocess (`python -m firmware_sim ...`) instead, which keeps
-the host's latency measurements free of the simulator's share of the GIL.
+`SpawnedSimulator(["uart", "--pty-link", PATH, ...], PATH)` runs it in a subprocess
+(`python -m firmware_sim ...`) instead, which keeps the host's latency measurements free of the
+simulator's share of the GIL (add "--realtime" for SCHED_FIFO where allowed).
 """
 from __future__ import annotations
 

@@ -1,8 +1,6 @@
 """`gaitcast bench link` runs end to end and writes the figures it promises (values not judged)."""
 import json
 
-import pytest
-
 from gaitcast.cli import main
 
 
