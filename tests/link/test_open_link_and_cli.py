@@ -112,3 +112,34 @@ def test_simulator_on_an_existing_serial_port_via_socat(tmp_path):
     finally:
         proc.terminate()
         proc.wait(5)
+
+
+def test_cli_fault_injection_and_status_line(tmp_path):
+    import time
+
+    from firmware_sim.simulator import SpawnedSimulator
+
+    path, summary = str(tmp_path / "exo"), tmp_path / "s.json"
+    sim = SpawnedSimulator(["uart", "--pty-link", path, "--drop-rate", "0.3", "--duplicate-rate",
+                            "0.3", "--corrupt-rate", "0.02", "--seed", "5", "--status",
+                            "--summary-json", str(summary)], path)
+    try:
+        with open_link(f"uart:{path}", timeout_s=0.1) as link:
+            for _ in range(30):
+                try:
+                    link.enable()
+                    break
+                except LinkError:
+                    pass
+            for _ in range(100):
+                link.send_target(20.0)
+                link.poll()
+                time.sleep(0.003)
+            time.sleep(1.1)  # the status line is written once a second
+    finally:
+        out, err = sim.stop()
+    assert sim.proc.returncode == 0, err
+    assert "[uart]" in err  # the live status line
+    injected = json.loads(summary.read_text())["faults_injected"]
+    assert injected["dropped"] > 0 and injected["duplicated"] > 0 and injected["corrupted_bytes"] > 0
+    assert "faults injected" in out
