@@ -17,6 +17,7 @@ class SampleBlock:
     samples: np.ndarray
     start_index: int
     t_arrival_us: int
+    timestamps: np.ndarray | None = None   # the source's own per-sample times (LSL), if any
 
     @property
     def end_index(self) -> int:

@@ -72,7 +72,7 @@ class LslSource(Source):
             return None
         t_arr = now_us()
         x = self._buf[:len(ts)].astype(np.float32)
-        blk = SampleBlock(x, self._count, t_arr)
+        blk = SampleBlock(x, self._count, t_arr, np.asarray(ts, dtype=np.float64))
         self._count += len(ts)
         return blk
 
