@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast.evaluation import metrics
+from gaitcast.evaluation.protocols import _natural
 
 FIG7_SECONDS = 6.0
 
@@ -137,7 +138,9 @@ def table_subject_speed(v: View, k: int) -> str:
         return "(no finished cells)"
     speeds = sorted({sp for c in cells for d in c["per_subject"].values() for sp in d["per_speed"]},
                     key=lambda s: (s == "all", float(s) if s != "all" else 0))
-    subjects = sorted({s for c in cells for s in c["per_subject"]})
+    if speeds == ["all"]:
+        speeds = []  # no speed recorded: the last column says it all
+    subjects = sorted({s for c in cells for s in c["per_subject"]}, key=_natural)
     rows = []
     for s in subjects:
         row = [s]
@@ -275,7 +278,7 @@ def fig_subject_bars(v: View, k: int, path: Path) -> str | None:
     rows = v.main_rows(k)
     if not rows:
         return None
-    subjects = sorted({s for c in rows for s in c["per_subject"]})
+    subjects = sorted({s for c in rows for s in c["per_subject"]}, key=_natural)
     plt = _plt()
     fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(subjects) * len(rows) / 2), 3.8))
     w = 0.8 / len(rows)
