@@ -34,8 +34,9 @@ class DemoPlan:
 
 QUICK = DemoPlan(subjects=4, speeds=(3.0,), trials=2, duration_s=30.0, timing_epochs=3, main_epochs=4,
                  finetune_epochs=2, max_windows=120, stream_s=20.0)
-FULL = DemoPlan(subjects=6, speeds=(2.5, 3.5), trials=2, duration_s=45.0, timing_epochs=8,
-                main_epochs=10, finetune_epochs=4, max_windows=300, stream_s=None)
+# Sized to finish in about 6-8 minutes on a loaded 2-core machine (docs/online.md has timings).
+FULL = DemoPlan(subjects=5, speeds=(3.0, 4.0), trials=2, duration_s=40.0, timing_epochs=4,
+                main_epochs=6, finetune_epochs=3, max_windows=120, stream_s=None)
 
 
 class Progress:

@@ -92,7 +92,8 @@ def _figures(log: SessionLog, out: Path) -> dict[str, str]:
     plt.close(fig)
     files["angles"] = "angles.png"
 
-    st = stage_ms(c)
+    sent = c["action"] == "sent"
+    st = stage_ms({k: (v[sent] if k != "action" else v) for k, v in c.items()})   # as the tables
     names = list(STAGE_NAMES)
     fig, axes = plt.subplots(2, 4, figsize=(13, 5.5))
     for ax in axes.ravel()[len(names):]:
@@ -105,7 +106,7 @@ def _figures(log: SessionLog, out: Path) -> dict[str, str]:
             ax.legend(fontsize=7)
         else:
             ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
-        ax.set_title(f"{name}: {STAGE_HELP[name]}", fontsize=7.5)
+        ax.set_title(f"{name}\n{STAGE_HELP[name]}", fontsize=7.5)
         ax.set_xlabel("ms", fontsize=8)
     fig.suptitle("Latency per stage")
     fig.tight_layout()
