@@ -86,6 +86,22 @@ def test_motor_timeout_zeroes_torque_and_host_goes_safe():
                 link.enable()
 
 
+def test_host_pause_longer_than_watchdog_needs_clear_and_enable():
+    with Simulator("can", interface="virtual", channel="t-pause", start_angle_deg=40.0) as sim:
+        with open_link("can:virtual:t-pause") as link:
+            link.set_config(watchdog_ms=50)
+            link.enable()
+            drive(link, 3, 40.0)
+            sent = link.stats.sent
+            assert wait_for(lambda: (link.poll(), link._state)[1] == P.SAFE, 1.0)  # host paused
+            link.send_target(40.0)
+            assert link.stats.sent == sent  # not sent: the motor is limp, the command is stale
+            assert link.stats.errors["nack_3"] == 1
+            link.clear_faults()
+            assert link.enable().state == P.ACTIVE
+            assert link._last_cmd_angle == pytest.approx(sim.actuator.angle_deg, abs=0.1)
+
+
 def test_can_host_limits_and_rate_limit():
     with Simulator("can", interface="virtual", channel="t-lim", start_angle_deg=10.0):
         with open_link("can:virtual:t-lim") as link:

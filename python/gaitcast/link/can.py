@@ -198,6 +198,7 @@ class CanLink(Link):
         if not (math.isfinite(angle_deg) and math.isfinite(velocity_dps)):
             raise ConfigError(f"target angle {angle_deg} / velocity {velocity_dps} is not finite")
         seq = self.next_seq()
+        self._check_watchdog()
         t = now_us()
         if self._state != P.ACTIVE:
             self.stats.error(f"nack_{P.NACK_NOT_ENABLED}")
@@ -237,16 +238,24 @@ class CanLink(Link):
             seq, t_emg, None, self.map.to_knee(rep.p), self.map.vel_to_knee(rep.v),
             self.map.torque_to_knee(rep.t), self._state, self._faults, t_rx, lat))
 
+    def _check_watchdog(self) -> None:
+        """Protocol v1's watchdog on the host: ACTIVE -> SAFE when no target was sent, or sent
+        targets stayed unanswered, for watchdog_ms. The motor went limp meanwhile (its own
+        timeout), so resuming needs clear_faults() + enable(), which re-reads the measured angle:
+        no jump back to a stale command."""
+        if self._state != P.ACTIVE:
+            return
+        wd_s = self._config.watchdog_ms / 1000
+        idle = wrap_diff_us(now_us(), self._last_cmd_us) / 1e6 > wd_s
+        unanswered = bool(self._outstanding) and self.stats.silent_for_s() > wd_s
+        if idle or unanswered:
+            self._state = P.SAFE
+            self._faults |= P.FAULT_WATCHDOG
+
     def poll(self) -> list[P.Telemetry]:
         for rep, t in self._recv_all():
             self._match(rep, t)
-        if self._state == P.ACTIVE:
-            # protocol v1's watchdog, host side: no answer for watchdog_ms -> SAFE
-            quiet_ms = wrap_diff_us(now_us(), self._last_cmd_us) / 1000
-            if self.stats.silent_for_s() * 1000 > self._config.watchdog_ms and quiet_ms < 1e9 \
-                    and self._outstanding:
-                self._state = P.SAFE
-                self._faults |= P.FAULT_WATCHDOG
+        self._check_watchdog()
         out, self._telemetry = self._telemetry, []
         return out
 
