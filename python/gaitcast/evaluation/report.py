@@ -158,6 +158,17 @@ def table_subject_speed(v: View, k: int) -> str:
             [d["per_speed"].get(sp) for d in c["per_subject"].values()])) for c in cells))
     mean_row.append(" / ".join(metrics.fmt_mean_std(stat(c, "rmse")) for c in cells))
     rows.append(mean_row)
+    if len(cells) == 2:  # the paired test of the two columns, per speed and overall
+        a, b = cells
+        p_row = [f"p (Wilcoxon, {label(a)} vs {label(b)})"]
+        for sp in speeds:
+            t = metrics.paired_test({s: d["per_speed"][sp] for s, d in a["per_subject"].items() if sp in d["per_speed"]},
+                                    {s: d["per_speed"][sp] for s, d in b["per_subject"].items() if sp in d["per_speed"]})
+            p_row.append("–" if t["p"] is None else f"{t['p']:.3g}")
+        t = metrics.paired_test({s: d["rmse"] for s, d in a["per_subject"].items()},
+                                {s: d["rmse"] for s, d in b["per_subject"].items()})
+        p_row.append("–" if t["p"] is None else f"{t['p']:.3g}")
+        rows.append(p_row)
     head = ["subject"] + [f"{sp} km/h" if sp != "all" else "all" for sp in speeds] + ["all speeds"]
     return f"RMSE (deg), {' / '.join(label(c) for c in cells)}\n\n" + table(head, rows)
 
@@ -203,10 +214,11 @@ def table_components(v: View, k: int) -> str:
             continue
         rows.append([label(c), metrics.fmt_mean_std(stat(c, "pattern_rmse"), 3),
                      metrics.fmt_mean_std(stat(c, "mu_rmse")), metrics.fmt_mean_std(stat(c, "sigma_rmse")),
-                     metrics.fmt_mean_std(stat(c, "rmse"))])
+                     metrics.fmt_mean_std(stat(c, "rmse")), _p(c, v.ref(k))])
     if not rows:
         return "(no decoupled model (switch A) in the grid)"
-    return table(["model", "G RMSE", "μ RMSE (deg)", "σ RMSE (deg)", "angle RMSE (deg)"], rows)
+    return table(["model", "G RMSE", "μ RMSE (deg)", "σ RMSE (deg)", "angle RMSE (deg)",
+                  f"angle RMSE p vs {v.reference}"], rows)
 
 
 def table_extrema(v: View, k: int) -> str:
