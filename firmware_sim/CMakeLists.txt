@@ -11,7 +11,7 @@ set_target_properties(gaitcast_firmware PROPERTIES C_STANDARD 99 C_STANDARD_REQU
 target_include_directories(gaitcast_firmware PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core)
 target_link_libraries(gaitcast_firmware PRIVATE gaitcast_warnings)
 # Strict ISO C99, so the files drop into a microcontroller toolchain unchanged.
-target_compile_options(gaitcast_firmware PRIVATE -Wpedantic -Wshadow)
+target_compile_options(gaitcast_firmware PRIVATE -Wpedantic -Wshadow -Wconversion)
 # -lm only where the C library keeps libm apart (roundf, floor).
 find_library(GAITCAST_LIBM m)
 if(GAITCAST_LIBM)

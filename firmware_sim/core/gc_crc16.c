@@ -5,7 +5,8 @@ uint16_t gc_crc16_update(uint16_t crc, const uint8_t *data, size_t n) {
   for (size_t i = 0; i < n; ++i) {
     crc ^= (uint16_t)((uint16_t)data[i] << 8);
     for (int b = 0; b < 8; ++b) {
-      crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+      uint16_t shifted = (uint16_t)((unsigned)crc << 1u);
+      crc = (crc & 0x8000u) ? (uint16_t)(shifted ^ 0x1021u) : shifted;
     }
   }
   return crc;
