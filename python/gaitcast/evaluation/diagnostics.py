@@ -49,6 +49,25 @@ def convergence(store: Store) -> dict:
     return out
 
 
+def pattern_spread(store: Store) -> dict:
+    """{model label: (mean over units of RMSE(G), of std(true G))} for decoupled units: a G RMSE
+    near the spread of G means the pattern head predicts little more than a constant."""
+    acc: dict = {}
+    for d, cfg in _units(store):
+        p = d / "predictions.npz"
+        if not p.exists():
+            continue
+        z = store.predictions(d.name)
+        if "pattern_pred" not in z:
+            continue
+        g, gp = z["pattern_true"], z["pattern_pred"]
+        name = f"proposed {cfg['variant']}" if cfg["model"] == "proposed" else cfg["model"]
+        a = acc.setdefault(name, ([], []))
+        a[0].append(float(np.sqrt(np.mean((g - gp) ** 2))))
+        a[1].append(float(np.std(g)))
+    return {k: (float(np.mean(v[0])), float(np.mean(v[1]))) for k, v in acc.items()}
+
+
 def circular_mae(pred, true) -> float:
     d = (np.asarray(pred) - np.asarray(true) + 0.5) % 1.0 - 0.5
     return float(np.mean(np.abs(d)))
@@ -94,6 +113,11 @@ def markdown(store: Store, timing_limit: int | None = None) -> str:
     for name, steps in sorted(convergence(store).items()):
         for step, s in steps.items():
             lines.append(f"| {name} | {step} | {s['units']} | {s['at_last_epoch']} | {s['best_val_mean']:.3f} |")
+    ps = pattern_spread(store)
+    if ps:
+        lines += ["", "Pattern head (decoupled units): RMSE of G against the spread (std) of the true G on the same "
+                  "test windows, means over units:", "", "| model | G RMSE | std of true G |", "|---|---|---|"]
+        lines += [f"| {k} | {a:.3f} | {b:.3f} |" for k, (a, b) in sorted(ps.items())]
     te = timing_errors(store, timing_limit)
     if te:
         lines += ["", "Timing predictor on the test windows (circular mean absolute phase error in gait cycles; "
