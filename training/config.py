@@ -100,7 +100,7 @@ def validate(cfg: dict) -> None:
     from gaitcast.training.models import MODELS, Variant
 
     if cfg["model"]["name"].lower() not in MODELS + ("baseline",):
-        raise ConfigError(f"model.name {cfg['model']['name']!r}: choose one of {', '.join(MODELS)}")
+        raise ConfigError(f"unknown model {cfg['model']['name']!r} (model.name); choose one of {', '.join(MODELS)}")
     Variant.parse(cfg["model"]["variant"])
     if cfg["data"]["threshold"].lower() not in ("q1", "q2", "mean", "q3"):
         raise ConfigError(f"data.threshold {cfg['data']['threshold']!r}: use q1, mean or q3")

@@ -120,7 +120,7 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
         best_state, history = ck["best_state"], ck["history"]
         if log:
             log(f"{spec.name}: resumed after epoch {start} (best val {best:.4f} at epoch {best_epoch + 1})")
-        if ck.get("finished"):
+        if ck.get("stopped_early") or start >= spec.epochs:  # nothing left to do for this step
             model.load_state_dict(best_state)
             return StepResult(best, best_epoch, start, ck.get("stopped_early", False), history)
     bar = Progress(spec.name, spec.epochs, progress)
@@ -147,7 +147,7 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
                 kept = (f"the last good checkpoint (after epoch {epoch}) is kept at {checkpoint}"
                         if checkpoint is not None and checkpoint.is_file() and epoch > 0
                         else "no epoch had finished, so there is no checkpoint")
-                raise TrainingError(f"loss became {float(loss)} at {where}; {kept}. Lower optim.lr "
+                raise TrainingError(f"loss became {loss.item()} at {where}; {kept}. Lower optim.lr "
                                     "(e.g. --set optim.lr=0.0005) or check the data for extreme values, "
                                     "then run again (or --resume)")
             opt.zero_grad(set_to_none=True)

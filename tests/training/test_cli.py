@@ -1,0 +1,67 @@
+"""`gaitcast train` and `gaitcast bench train` from the command line (in-process: gaitcast.cli.main)."""
+import json
+
+import pytest
+
+pytest.importorskip("torch")
+from gaitcast.cli import main  # noqa: E402
+
+TINY_SET = ["--set", "data.window_s=0.3", "--set", "data.max_windows=24", "--set", "optim.batch_size=16",
+            "--set", "optim.threads=1", "--set", "finetune.epochs=1"]
+
+
+@pytest.fixture(scope="module")
+def tiny_folder(tmp_path_factory, tiny_dataset):
+    from gaitcast.data.native import save_dataset
+
+    return save_dataset(tiny_dataset, tmp_path_factory.mktemp("ds"))
+
+
+def test_train_cli_runs_steps_1_to_3(tmp_path, tiny_folder, capsys):
+    out = tmp_path / "run"
+    rc = main(["train", "--data", str(tiny_folder), "--out", str(out), "--target", "S03", "--epochs", "1",
+               "--variant", "A,B,C", "--seed", "3", "--quiet", *TINY_SET])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "timing:" in printed and "main:" in printed and "finetune:" in printed
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["target"] == "S03" and meta["model"]["variant"] == "A,B,C"
+    cfg = (out / "config.toml").read_text()
+    assert "seed = 3" in cfg and "window_s = 0.3" in cfg
+    # a second run into the same folder without --resume is refused
+    assert main(["train", "--data", str(tiny_folder), "--out", str(out), "--quiet"]) == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+def test_train_cli_errors_are_one_clear_line(tmp_path, tiny_folder, capsys):
+    rc = main(["train", "--data", str(tiny_folder), "--out", str(tmp_path / "r"), "--set", "main.epoch=2"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "unknown key main.epoch" in err and "Traceback" not in err
+    rc = main(["train", "--data", str(tiny_folder), "--out", str(tmp_path / "r2"), "--model", "resnet"])
+    assert rc == 2 and "unknown model" in capsys.readouterr().err.lower()
+    rc = main(["train", "--data", str(tiny_folder), "--out", str(tmp_path / "r3"), "--subjects", "S01",
+               "--target", "S01", "--quiet"])
+    assert rc == 2 and "at least one other subject" in capsys.readouterr().err
+
+
+def test_train_cli_on_real_uci_data(tmp_path, shared_data):
+    out = tmp_path / "uci"
+    rc = main(["train", "--data", str(shared_data / "uci-lower-limb"), "--out", str(out), "--target", "11A",
+               "--epochs", "1", "--quiet", "--set", "data.max_windows=12", "--set", "optim.batch_size=32",
+               "--set", "finetune.epochs=1", "--set", "optim.threads=1"])
+    assert rc == 0
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["channels"] == ["RF", "BF", "VM", "ST"] and meta["fs"] == 1000.0
+    assert meta["window"]["length"] == 1000
+
+
+def test_bench_train_writes_the_figures(tmp_path, capsys):
+    js = tmp_path / "b.json"
+    rc = main(["bench", "train", "--batch", "8", "--channels", "2", "--length", "300", "--steps", "1",
+               "--no-pipeline", "--json", str(js)])
+    assert rc == 0
+    fig = json.loads(js.read_text())
+    for k in ("samples_per_s", "efficiency", "speedup_vs_plain", "plain_samples_per_s", "matmul_gflops"):
+        assert fig[k] > 0, k
+    assert fig["max_abs_output_diff_vs_plain"] < 1e-3
+    assert "speed-up" in capsys.readouterr().out
