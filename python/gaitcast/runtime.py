@@ -58,6 +58,8 @@ class Runtime:
     """A loaded bundle: filter chain, window ring, two ONNX Runtime sessions, safety (all C++).
 
     Raises BundleError (naming the file and the problem) for a bad bundle; never half-loaded.
+    One Runtime serves one stream from one thread at a time: while a Loop drives it, feed samples
+    through `Loop.push` and read `Loop.stats()`, not `process()`.
     """
 
     def __init__(self, bundle: str | os.PathLike, library: str | None = None):
