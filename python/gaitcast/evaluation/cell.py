@@ -6,7 +6,6 @@ for a failure of the model (the traceback comes back in the result instead).
 """
 from __future__ import annotations
 
-import os
 import time
 import traceback
 from pathlib import Path
@@ -166,9 +165,6 @@ def execute(u: dict, work_dir: str | None = None) -> dict:
     t0 = time.perf_counter()
     logs: list[str] = []
     try:
-        threads = u.get("threads")
-        if threads:
-            os.environ.setdefault("OMP_NUM_THREADS", str(threads))
         ds = load(u["data"], u.get("format"))
         split = split_of(ds, u)
         mask, source = (None, None)
