@@ -113,7 +113,7 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print) -> di
         pr.stage(f"train the {label} on {len(train)} recordings, fine-tune on {target}")
         cfg = _config(plan, name, target)
         t0 = time.monotonic()
-        runs[name] = train_pipeline(train, calib, cfg, out=out / "runs" / name, progress=False,
+        runs[name] = train_pipeline(train, calib, cfg, out=out / "runs" / name, progress=True,
                                     log=pr.note)
         pr.note(f"trained in {time.monotonic() - t0:.1f} s")
 
