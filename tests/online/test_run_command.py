@@ -61,3 +61,28 @@ def test_sigterm_then_restart(tmp_path):
     age_ms = np.array([((r["t_rx_us"] - r["t_emg_us"]) % WRAP) / 1000 for r in second])
     born_ms = np.array([((r["t_emg_us"] - t_restart) % WRAP) / 1000 for r in second])
     assert np.all(born_ms < 60_000) and np.all(age_ms < 60)
+
+
+def test_run_over_can_writes_the_candump_log_and_report(tmp_path):
+    need_runtime()
+    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+
+    data = save_recording(bundle_recording(), tmp_path / "data")
+    sim = SimulatorProcess(tmp_path / "sim", SimOptions(link="can"))
+    try:
+        p = _gaitcast("run", "--bundle", str(BUNDLE), "--source", f"replay:{data}", "--sink", sim.sink_spec,
+                      "--device-log", str(sim.target_log), "--quiet", "--duration", "1.5", "--report",
+                      "--log", str(tmp_path / "s"))
+        out, err = p.communicate(timeout=60)
+    finally:
+        sim.stop()
+    assert p.returncode == 0, err
+    log = load_session(tmp_path / "s")
+    sent = int((log.columns["action"] == "sent").sum())
+    assert sent >= 15
+    lines = (tmp_path / "s" / "can.log").read_text().splitlines()
+    # candump format: "(timestamp) can0 ID#DATA T|R"; one command and one reply per target at least.
+    assert sum(ln.endswith(" T") for ln in lines) >= sent and sum(ln.endswith(" R") for ln in lines) >= sent
+    assert all(ln.startswith("(") and " can0 " in ln and "#" in ln for ln in lines)
+    assert (tmp_path / "s" / "report.md").is_file() and (tmp_path / "s" / "latency.png").is_file()
+    assert np.isfinite(log.columns["t_apply_us"]).sum() >= sent * 0.9
