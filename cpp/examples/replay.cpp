@@ -3,9 +3,12 @@
 //
 //   gaitcast_replay BUNDLE RECORDING.csv [--block N] [--ort LIBONNXRUNTIME] [--out PREDS.csv]
 //
-// RECORDING.csv holds raw sEMG, one sample per row. With a header row, the bundle's channels are
-// picked by name (in the bundle's order); without one, the file must have exactly one column per
-// bundle channel, in the bundle's order. --block N feeds N samples per call (default: the stride).
+// RECORDING.csv holds raw sEMG, one sample per row ('#' lines are skipped). With a header row, the
+// bundle's channels are picked by name, case-insensitively, in the bundle's order (so gaitcast's CSV
+// recordings, docs/data-format.md, replay as they are); without one, the file must have exactly one
+// column per bundle channel, in the bundle's order. --block N feeds N samples per call (default: the
+// stride).
+#include <cctype>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -28,6 +31,11 @@ std::vector<std::string> split(const std::string& line) {
     out.push_back(cell);
   }
   return out;
+}
+
+std::string lower(std::string s) {
+  for (char& ch : s) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return s;
 }
 
 bool parse_float(const std::string& s, float& v) {
@@ -57,7 +65,7 @@ std::vector<float> read_recording(const std::string& path, const std::vector<std
       if (!cells.empty() && !parse_float(cells[0], probe)) {  // a header row
         for (const auto& name : channels) {
           std::size_t k = 0;
-          while (k < cells.size() && cells[k] != name) ++k;
+          while (k < cells.size() && lower(cells[k]) != lower(name)) ++k;
           if (k == cells.size())
             throw std::runtime_error(path + ": header has no column '" + name + "' (the bundle's channels are needed)");
           cols.push_back(k);

@@ -29,6 +29,7 @@ TEST(ReplayExample, PrintsTheOfflinePipelinesPredictions) {
                               rc);
   ASSERT_EQ(rc, 0) << log;
   EXPECT_NE(log.find("57 predictions"), std::string::npos) << log;
+  EXPECT_NE(log.find("no Python"), std::string::npos) << log;
   std::vector<std::string> h;
   const auto got = read_csv(out, &h);
   const auto exp = read_csv(kData + "/expected_decoupled.csv");
@@ -63,4 +64,27 @@ TEST(ReplayExample, BadBundleAndChannelMismatchAreClearErrors) {
   std::remove(csv.c_str());
   EXPECT_NE(rc, 0);
   EXPECT_NE(log.find("2 columns without a header; the bundle has 3 channels"), std::string::npos) << log;
+}
+
+TEST(ReplayExample, ReadsGaitcastCsvRecordingsByChannelName) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  // docs/data-format.md's CSV: metadata comment, time and knee columns, names in another order/case.
+  int C = 0;
+  const auto raw = read_recording(C);
+  const std::string csv = "/tmp/gaitcast-replay-fmt-" + std::to_string(::getpid()) + ".csv";
+  FILE* f = std::fopen(csv.c_str(), "w");
+  std::fputs("# subject=S01 trial=t1 fs=500\ntime,bf,Rf,knee,VL\n", f);
+  for (std::size_t i = 0; i < raw.size() / C; ++i)
+    std::fprintf(f, "%.6f,%.9g,%.9g,%.2f,%.9g\n", i / 500.0, raw[i * C + 2], raw[i * C + 0], 10.0, raw[i * C + 1]);
+  std::fclose(f);
+  const std::string out = csv + ".out";
+  int rc = 0;
+  const std::string log = run(std::string(GAITCAST_REPLAY_EXE) + " " + kData + "/decoupled " + csv + " --out " + out + " 2>&1", rc);
+  ASSERT_EQ(rc, 0) << log;
+  const auto got = read_csv(out);
+  const auto exp = read_csv(kData + "/expected_decoupled.csv");
+  std::remove(csv.c_str());
+  std::remove(out.c_str());
+  ASSERT_EQ(got.size(), exp.size());
+  for (std::size_t i = 0; i < got.size(); ++i) EXPECT_NEAR(got[i][1], exp[i][1], 1e-4 * (1 + std::fabs(exp[i][1]))) << i;
 }
