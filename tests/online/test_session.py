@@ -54,8 +54,13 @@ def _check_bookkeeping(log, rt, s):
     lim = rt.manifest["safety"]
     ang = c["angle_deg"][sent]
     assert ang.min() >= lim["min_angle_deg"] - 1e-3 and ang.max() <= lim["max_angle_deg"] + 1e-3
+    # The rate limit holds between consecutive predictions (a stale one in between is not sent).
+    pred = np.isfinite(c["sample_index"])
+    order = np.argsort(c["sample_index"][pred])
+    si, pa = c["sample_index"][pred][order], c["angle_deg"][pred][order]
+    consecutive = np.diff(si) == rt.stride
     step = lim["max_rate_deg_s"] * rt.stride / rt.fs
-    assert np.all(np.abs(np.diff(ang)) <= step + 1e-3)
+    assert np.all(np.abs(np.diff(pa))[consecutive] <= step + 1e-3)
 
 
 @pytest.mark.parametrize("link", ["uart", "can"])

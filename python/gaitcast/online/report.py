@@ -76,12 +76,13 @@ def _figures(log: SessionLog, out: Path) -> dict[str, str]:
 
     c = log.columns
     files = {}
-    t = c["t_stream_s"] + log.horizon_ms / 1000.0         # the time each target is meant for
+    speed = float(log.meta.get("speed", 1.0) or 1.0)       # host ms -> stream ms
+    t = c["t_stream_s"] + log.horizon_ms * speed / 1000.0  # the time each target is meant for
     fig, ax = plt.subplots(figsize=(11, 4))
     ax.plot(t, c["true_deg"], color="k", lw=1.2, label="true (recorded)")
-    ax.plot(t, c["angle_deg"], color="tab:blue", lw=1.0, label=f"predicted ({log.horizon_ms:g} ms ahead)")
+    ax.plot(t, c["angle_deg"], color="tab:blue", lw=1.0, label=f"predicted ({log.horizon_ms * speed:g} ms ahead)")
     # The device measured its joint when the target arrived: place it at that moment of the stream.
-    t_meas = c["t_stream_s"] + (c["t_rx_us"] - c["t_arrival_us"]) / 1e6
+    t_meas = c["t_stream_s"] + (c["t_rx_us"] - c["t_arrival_us"]) * speed / 1e6
     ax.plot(t_meas, c["measured_deg"], color="tab:orange", lw=1.0, label="exoskeleton measured")
     ax.set_xlabel("stream time (s)")
     ax.set_ylabel("knee flexion (deg)")

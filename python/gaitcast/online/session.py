@@ -31,6 +31,7 @@ from gaitcast.online.clock import now_us, unwrap32
 from gaitcast.online.device_log import merge_device_log, read_target_log
 from gaitcast.online.latency import latency_summary
 from gaitcast.online.session_log import SessionLogWriter
+from gaitcast.errors import ConfigError
 from gaitcast.online.sources.base import check_against_bundle
 
 # Runtime flag bits (docs/bundle.md): any of these means the prediction is not from a clean window.
@@ -53,8 +54,14 @@ class OnlineSession:
         man = runtime.manifest
         check_against_bundle(source, runtime.channel_names, self.fs, check_units)
         self.L, self.S = int(runtime.window_length), int(runtime.stride)
-        self.period_us = int(round(self.S / self.fs * 1e6))
-        self.horizon_ms = float(man["window"]["horizon"]) / self.fs * 1000.0
+        # A replay faster than real time runs the loop faster by the same factor, so one cycle
+        # still meets one stride boundary; every time below is host (wall) time.
+        self.speed = float(getattr(source, "speed", 1.0) or 1.0)
+        if not (0 < self.speed < float("inf")):
+            raise ConfigError(f"{source.name}: an online session needs a finite replay speed (got "
+                              f"{self.speed}); use speed=1 for real time or e.g. speed=4")
+        self.period_us = int(round(self.S / self.fs / self.speed * 1e6))
+        self.horizon_ms = float(man["window"]["horizon"]) / self.fs / self.speed * 1000.0
         self.period_ms = self.period_us / 1000.0
         self.duration_s, self.margin_ms, self.progress = duration_s, margin_ms, progress
         self.device_log = device_log
@@ -65,12 +72,17 @@ class OnlineSession:
         self.log = SessionLogWriter(log_dir, {
             "bundle": str(getattr(runtime, "bundle", "")), "source": source.name, "sink": sink.spec,
             "channels": list(source.channels), "fs_hz": self.fs, "horizon_ms": self.horizon_ms,
-            "period_ms": self.period_ms, "policy": vars(self.policy), "warmup_worst_hop_ms": self.warmup_ms,
+            "period_ms": self.period_ms, "speed": self.speed, "policy": vars(self.policy),
+            "warmup_worst_hop_ms": self.warmup_ms,
             **(meta or {})})
         self.state = P.WARMUP
         self._lock = threading.RLock()          # state, pending, counters
         self._log_lock = threading.Lock()
-        self._blocks = collections.deque()     # (end_index, t_arrival_us, t_handover_us)
+        self._blocks = collections.deque()     # (end_index, t_arrival_us, t_handover_us, t_data_us)
+        # (t_arrival_us, offset_us) of recent blocks: their sliding minimum is when the stream's
+        # sample 0 "would" have arrived had no block been late (see _data_time).
+        self._offsets = collections.deque()
+        self.anchor_window_s = 10.0
         self._pending: dict[int, dict] = {}
         self.rows: list[dict] = []
         self.counters = collections.Counter()
@@ -118,6 +130,21 @@ class OnlineSession:
         f = i - j
         return float(a[j] if f == 0 or j + 1 >= a.size else a[j] * (1 - f) + a[j + 1] * f)
 
+    def _data_time(self, blk) -> int:
+        """When the block's last sample should have arrived: the sliding minimum (over the last
+        `anchor_window_s`) of arrival minus stream time, plus its stream time. Blocks can arrive
+        late, never early, so the minimum tracks the source's schedule (and a clock drift, within
+        the window) while a burst after a stall is recognised as old data."""
+        stream_us = blk.end_index / self.fs / self.speed * 1e6
+        off = blk.t_arrival_us - stream_us
+        q = self._offsets
+        while q and q[-1][1] >= off:
+            q.pop()                       # monotonic deque: the front holds the window's minimum
+        q.append((blk.t_arrival_us, off))
+        while q[0][0] < blk.t_arrival_us - self.anchor_window_s * 1e6:
+            q.popleft()
+        return int(q[0][1] + stream_us)
+
     def _finish(self, row: dict) -> None:
         with self._log_lock:
             self.log.row(**{k: v for k, v in row.items() if not k.startswith("_")})
@@ -134,7 +161,7 @@ class OnlineSession:
         blocks = self._blocks
         while len(blocks) > 1 and blocks[0][0] <= s:
             blocks.popleft()
-        _, t_arr, t_hand = blocks[0] if blocks else (0, t_ready, t_ready)
+        _, t_arr, t_hand, t_data = blocks[0] if blocks else (0, t_ready, t_ready, t_ready)
         flags = int(p["flags"])
         angle = float(p["angle_deg"])
         row = {"sample_index": s, "t_stream_s": s / self.fs, "angle_deg": angle,
@@ -148,7 +175,9 @@ class OnlineSession:
         if flags & _HELD:
             self.counters["predictions_held_by_runtime"] += 1
         with self._lock:
-            if t_ready - t_arr > self.period_us:
+            # Stale: its data is more than a period old, judged by when the data should have
+            # arrived (a backlog released after a stall arrives "now" but is old).
+            if t_ready - min(t_arr, t_data) > self.period_us:
                 row["action"] = "stale"
                 self.counters["stale"] += 1
             elif self.state in (P.RUN, P.HOLD):
@@ -438,7 +467,7 @@ class OnlineSession:
         gc.collect()
         gc.freeze()
         gc.disable()
-        loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6,
+        loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6, queue_s=30.0,
                             realtime_priority=self.realtime_priority, lock_memory=False)
         self._loop = loop
         self._tele_stop = threading.Event()
@@ -459,7 +488,7 @@ class OnlineSession:
                     t_hand = now_us()
                     if acc < blk.samples.shape[0]:
                         self.counters["queue_dropped_samples"] += blk.samples.shape[0] - acc
-                    self._blocks.append((blk.end_index, blk.t_arrival_us, t_hand))
+                    self._blocks.append((blk.end_index, blk.t_arrival_us, t_hand, self._data_time(blk)))
                     if stalled:
                         self.event("source_resumed", gap_ms=(blk.t_arrival_us - last_data) / 1000)
                         stalled = False
