@@ -106,7 +106,12 @@ def test_faults_are_detected_handled_and_logged(tmp_path):
     reasons = [e.get("reason", "") for e in log.meta["events"] if e["kind"] == "safe_state"]
     assert any("source stalled" in r for r in reasons)
     assert "nack" not in " ".join(str(e) for e in log.meta["events"] if e["t_us"] < log.meta["events"][ev.index("safe_state")]["t_us"])
-    # NaN input: flagged by the runtime, held by it, counted.
+    # The backlog released when the stall ends is old data: none of it is sent. Every target sent
+    # is at most about a period older than its data's due time (the replay's own schedule).
+    assert s["stale"] > 5
+    due = np.nanmin(c["t_arrival_us"] - c["t_stream_s"] * 1e6) + c["t_stream_s"] * 1e6
+    sent_rows = act == "sent"
+    assert np.all(c["t_written_us"][sent_rows] - due[sent_rows] < 70_000)
     assert s["counters"]["predictions_nonfinite_input"] > 0
     assert np.any(c["flags"].astype(int) & 16)
     # Device silence: detected, the device came back (in SAFE: its watchdog tripped), re-enabled.
