@@ -166,3 +166,26 @@ def test_lsl_source_through_the_session(tmp_path):
     assert s["targets_sent"] >= 30
     assert s["telemetry_received"] == s["targets_sent"] + s["targets_held"]
     _check_bookkeeping(log, rt, s)
+
+
+def test_faster_replay_runs_the_loop_faster_and_keeps_stream_time(tmp_path):
+    """speed=4: one cycle per stride still (period 12.5 ms of host time), and the logged true
+    angle is the recording's at window end + the 50 ms horizon of stream time."""
+    need_runtime()
+    from gaitcast.online.session import OnlineSession
+    from gaitcast.online.sinks import TargetSink
+    from gaitcast.online.sources import ReplaySource
+    from gaitcast.runtime import Runtime
+
+    rec = bundle_recording(repeats=2)
+    rt = Runtime(BUNDLE)
+    s = OnlineSession(rt, ReplaySource(rec, speed=4.0), TargetSink("none"), tmp_path / "log").run()
+    log = load_session(tmp_path / "log")
+    assert log.meta["speed"] == 4.0 and log.period_ms == pytest.approx(12.5)
+    assert s["loop"]["cycles"] >= 0.9 * (rec.duration_s / 0.05 - 4)
+    c = log.columns
+    t = c["t_stream_s"] + 0.05
+    want = np.interp(t, np.arange(rec.angle.size) / rec.angle_fs, rec.angle)
+    ok = np.isfinite(c["true_deg"])
+    assert ok.sum() > 50
+    np.testing.assert_allclose(c["true_deg"][ok], want[ok], atol=1e-6)

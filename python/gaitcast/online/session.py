@@ -61,7 +61,8 @@ class OnlineSession:
             raise ConfigError(f"{source.name}: an online session needs a finite replay speed (got "
                               f"{self.speed}); use speed=1 for real time or e.g. speed=4")
         self.period_us = int(round(self.S / self.fs / self.speed * 1e6))
-        self.horizon_ms = float(man["window"]["horizon"]) / self.fs / self.speed * 1000.0
+        self.horizon_stream_s = float(man["window"]["horizon"]) / self.fs   # in stream time
+        self.horizon_ms = self.horizon_stream_s / self.speed * 1000.0          # in host time
         self.period_ms = self.period_us / 1000.0
         self.duration_s, self.margin_ms, self.progress = duration_s, margin_ms, progress
         self.device_log = device_log
@@ -168,7 +169,7 @@ class OnlineSession:
                "pattern": float(p["pattern"]), "mu": float(p["mu"]), "sigma": float(p["sigma"]),
                "phase_start": float(p["phase_start"]), "phase_end": float(p["phase_end"]),
                "flags": flags, "compute_us": int(p["total_ns"]) // 1000,
-               "true_deg": self._true_at(s / self.fs + self.horizon_ms / 1000.0),
+               "true_deg": self._true_at(s / self.fs + self.horizon_stream_s),
                "t_arrival_us": t_arr, "t_handover_us": t_hand, "t_ready_us": t_ready}
         if flags & 16:
             self.counters["predictions_nonfinite_input"] += 1
