@@ -86,6 +86,7 @@ py::dict loop_stats_dict(const LoopStats& s) {
   d["missed_cycles"] = s.missed_cycles;
   d["predictions"] = s.predictions;
   d["samples"] = s.samples;
+  d["stages"] = stage_dict(s.stages);
   d["output"] = hist_dict(s.output);
   d["cycle"] = hist_dict(s.cycle);
   d["wake_late"] = hist_dict(s.wake_late);

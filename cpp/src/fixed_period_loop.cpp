@@ -119,6 +119,7 @@ void FixedPeriodLoop::cycle_once() {
     const std::int64_t t0 = mono_ns();
     if (sink_) sink_(p);
     stats_.output.record(mono_ns() - t0);
+    stats_.stages.record(p.times);
   }
   stats_.predictions += preds_.size();
   stats_.samples += n;

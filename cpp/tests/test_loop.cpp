@@ -54,6 +54,8 @@ TEST(FixedPeriodLoop, RunsOnDeadlinesAndDeliversEveryPrediction) {
   EXPECT_EQ(seen.front(), 99);
   EXPECT_EQ(seen.back(), 99 + 56 * 25);
   EXPECT_EQ(st.output.count(), 57u);
+  EXPECT_EQ(st.stages.total.count(), 57u);
+  EXPECT_GT(st.stages.model.max_ns(), 0);
   EXPECT_EQ(st.cycle.count(), 4u);
   EXPECT_EQ(st.realtime_note, "not requested");
 }

@@ -120,6 +120,8 @@ def test_loop_from_python_delivers_predictions_and_reports_realtime():
     assert s["realtime"] is False and s["realtime_note"] == "not requested"
     assert s["memory_locked"] is False and s["memory_note"] == "not requested"
     assert set(s["cycle"]) >= {"p50_ns", "p99_ns", "p999_ns", "max_ns"}
+    assert set(s["stages"]) == {"filter", "timing", "masking", "model", "safety", "total", "cpu"}
+    assert s["stages"]["total"]["count"] == 57 and s["output"]["count"] == 57
 
 
 def test_loop_reports_when_realtime_scheduling_is_refused_or_granted():

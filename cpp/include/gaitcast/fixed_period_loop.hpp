@@ -57,6 +57,7 @@ struct LoopStats {
   bool memory_locked = false;
   std::string memory_note;
   std::uint64_t cycles = 0, overruns = 0, missed_cycles = 0, predictions = 0, samples = 0;
+  StageHistograms stages;       // the runtime's stages (filter ... safety, total, cpu) per prediction
   LatencyHistogram output;      // sink call per prediction
   LatencyHistogram cycle;       // read + update + write of one cycle
   LatencyHistogram wake_late;   // wake-up time after the deadline (scheduling jitter)
