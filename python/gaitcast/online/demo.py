@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,6 +93,9 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print) -> di
     plan = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for old in ("session", "device"):          # a rerun must not mix in an earlier run's logs
+        if (out / old).is_dir():
+            shutil.rmtree(out / old)
     pr = Progress(8, print_fn)
     t_start = time.monotonic()
 
