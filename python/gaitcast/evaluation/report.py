@@ -90,7 +90,9 @@ class View:
         g = results.get("grid", {})
         ks = sorted({c["k"] for c in self.cells})
         self.ks = ks
-        self.k_main = max(ks) if ks else 0
+        # The main k: where the grid compares the most models (the largest such k on a tie).
+        n_models = {k: len({c["model"] for c in self.cells if c["k"] == k}) for k in ks}
+        self.k_main = max(ks, key=lambda k: (n_models[k], k)) if ks else 0
         variants = [v for v in (g.get("variants") or []) if v]
         from gaitcast.evaluation.models import normalise_variant
 
