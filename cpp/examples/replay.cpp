@@ -2,6 +2,12 @@
 // prediction, with no Python in the process.
 //
 //   gaitcast_replay BUNDLE RECORDING.csv [--block N] [--ort LIBONNXRUNTIME] [--out PREDS.csv]
+//                   [--realtime [--speed X] [--no-rt]]
+//
+// --realtime runs the online path instead: a producer thread queues the samples at the recording's
+// pace (X times faster with --speed) and the fixed-period loop (period = stride, absolute deadlines,
+// SCHED_FIFO + mlockall when permitted, --no-rt: neither) drains the queue and writes each
+// prediction from its sink.
 //
 // RECORDING.csv holds raw sEMG, one sample per row ('#' lines are skipped). With a header row, the
 // bundle's channels are picked by name, case-insensitively, in the bundle's order (so gaitcast's CSV
@@ -17,6 +23,10 @@
 #include <string>
 #include <vector>
 
+#include <chrono>
+#include <thread>
+
+#include "gaitcast/fixed_period_loop.hpp"
 #include "gaitcast/runtime.hpp"
 
 namespace {
@@ -93,8 +103,14 @@ std::vector<float> read_recording(const std::string& path, const std::vector<std
 }
 
 int usage() {
-  std::cerr << "usage: gaitcast_replay BUNDLE RECORDING.csv [--block N] [--ort LIBONNXRUNTIME] [--out PREDS.csv]\n";
+  std::cerr << "usage: gaitcast_replay BUNDLE RECORDING.csv [--block N] [--ort LIBONNXRUNTIME] [--out PREDS.csv]"
+               " [--realtime [--speed X] [--no-rt]]\n";
   return 2;
+}
+
+void print_row(std::FILE* out, const gaitcast::Prediction& p) {
+  std::fprintf(out, "%lld,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u\n", static_cast<long long>(p.sample_index), p.angle_deg,
+               p.pattern, p.mu, p.sigma, p.phase_start, p.phase_end, p.flags);
 }
 
 double ms(std::int64_t ns) { return static_cast<double>(ns) / 1e6; }
@@ -105,10 +121,21 @@ int main(int argc, char** argv) {
   if (argc < 3) return usage();
   std::string bundle_dir = argv[1], rec_path = argv[2], ort_lib, out_path;
   long block = 0;
+  bool realtime = false, no_rt = false;
+  double speed = 1.0;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
+    if (a == "--realtime") {
+      realtime = true;
+      continue;
+    }
+    if (a == "--no-rt") {
+      no_rt = true;
+      continue;
+    }
     if (i + 1 >= argc) return usage();
     if (a == "--block") block = std::atol(argv[++i]);
+    else if (a == "--speed") speed = std::atof(argv[++i]);
     else if (a == "--ort") ort_lib = argv[++i];
     else if (a == "--out") out_path = argv[++i];
     else return usage();
@@ -122,14 +149,47 @@ int main(int argc, char** argv) {
     std::FILE* out = out_path.empty() ? stdout : std::fopen(out_path.c_str(), "w");
     if (!out) throw std::runtime_error("cannot write '" + out_path + "'");
     std::fprintf(out, "sample_index,angle_deg,pattern,mu,sigma,phase_start,phase_end,flags\n");
-    std::vector<gaitcast::Prediction> preds;
-    preds.reserve(rt->max_predictions(blk));
-    for (std::size_t pos = 0; pos < n; pos += blk) {
-      const std::size_t m = std::min(blk, n - pos);
-      rt->process(&data[pos * C], m, preds);
-      for (const auto& p : preds)
-        std::fprintf(out, "%lld,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u\n", static_cast<long long>(p.sample_index),
-                     p.angle_deg, p.pattern, p.mu, p.sigma, p.phase_start, p.phase_end, p.flags);
+    if (realtime) {
+      if (!(speed > 0)) throw std::runtime_error("--speed must be > 0");
+      const double period_s = static_cast<double>(b.stride) / b.fs_hz / speed;
+      gaitcast::SampleQueue queue(static_cast<int>(C), static_cast<std::size_t>(2 * b.fs_hz));
+      gaitcast::LoopConfig cfg;
+      cfg.period = std::chrono::nanoseconds(static_cast<std::int64_t>(period_s * 1e9));
+      if (no_rt) {
+        cfg.realtime_priority = 0;
+        cfg.lock_memory = false;
+      }
+      gaitcast::FixedPeriodLoop loop(*rt, queue, [out](const gaitcast::Prediction& p) { print_row(out, p); }, cfg);
+      loop.start();
+      // Producer: one stride of samples per period, on absolute deadlines, like an amplifier.
+      auto next = std::chrono::steady_clock::now();
+      for (std::size_t pos = 0; pos < n; pos += static_cast<std::size_t>(b.stride)) {
+        next += cfg.period;
+        std::this_thread::sleep_until(next);
+        queue.push(&data[pos * C], std::min<std::size_t>(static_cast<std::size_t>(b.stride), n - pos));
+      }
+      while (queue.size() > 0) std::this_thread::sleep_for(cfg.period / 4);
+      std::this_thread::sleep_for(2 * cfg.period);  // the last block's cycle
+      loop.stop();
+      const auto st = loop.stats();
+      std::fprintf(stderr,
+                   "gaitcast_replay: loop period %.3f ms, %llu cycles, %llu overruns, %llu missed, %llu dropped samples; "
+                   "SCHED_FIFO %s%s%s; mlockall %s%s%s\n",
+                   period_s * 1e3, static_cast<unsigned long long>(st.cycles), static_cast<unsigned long long>(st.overruns),
+                   static_cast<unsigned long long>(st.missed_cycles), static_cast<unsigned long long>(queue.dropped()),
+                   st.realtime ? "on" : "off", st.realtime ? "" : ": ", st.realtime_note.c_str(),
+                   st.memory_locked ? "on" : "off", st.memory_locked ? "" : ": ", st.memory_note.c_str());
+      std::fprintf(stderr, "gaitcast_replay: cycle p50 %.3f ms p99 %.3f ms p99.9 %.3f ms max %.3f ms; wake-up late p99 %.3f ms\n",
+                   ms(st.cycle.percentile_ns(0.5)), ms(st.cycle.percentile_ns(0.99)), ms(st.cycle.percentile_ns(0.999)),
+                   ms(st.cycle.max_ns()), ms(st.wake_late.percentile_ns(0.99)));
+    } else {
+      std::vector<gaitcast::Prediction> preds;
+      preds.reserve(rt->max_predictions(blk));
+      for (std::size_t pos = 0; pos < n; pos += blk) {
+        const std::size_t m = std::min(blk, n - pos);
+        rt->process(&data[pos * C], m, preds);
+        for (const auto& p : preds) print_row(out, p);
+      }
     }
     if (out != stdout) std::fclose(out);
     const auto& h = rt->histograms().total;

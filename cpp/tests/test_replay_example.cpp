@@ -88,3 +88,23 @@ TEST(ReplayExample, ReadsGaitcastCsvRecordingsByChannelName) {
   ASSERT_EQ(got.size(), exp.size());
   for (std::size_t i = 0; i < got.size(); ++i) EXPECT_NEAR(got[i][1], exp[i][1], 1e-4 * (1 + std::fabs(exp[i][1]))) << i;
 }
+
+TEST(ReplayExample, RealtimeLoopGivesTheSamePredictions) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  const std::string out = "/tmp/gaitcast-replay-rt-" + std::to_string(::getpid()) + ".csv";
+  int rc = 0;
+  // 3 s recording at 20x speed: a 2.5 ms loop period, fed by a producer thread at that pace.
+  const std::string log = run(std::string(GAITCAST_REPLAY_EXE) + " " + kData + "/decoupled " + kData +
+                                  "/recording.csv --realtime --speed 20 --no-rt --out " + out + " 2>&1", rc);
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_NE(log.find("overruns"), std::string::npos) << log;
+  EXPECT_NE(log.find("SCHED_FIFO off: not requested"), std::string::npos) << log;
+  const auto got = read_csv(out);
+  const auto exp = read_csv(kData + "/expected_decoupled.csv");
+  std::remove(out.c_str());
+  ASSERT_EQ(got.size(), exp.size()) << log;
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    EXPECT_EQ(got[i][0], exp[i][0]);
+    EXPECT_NEAR(got[i][1], exp[i][1], 1e-4 * (1 + std::fabs(exp[i][1]))) << i;
+  }
+}
