@@ -36,8 +36,27 @@ class SpatialConv(nn.Module):
 
 
 # Rows of the pre-pool tensor handled per step: keeps each (rows, P*F_out) block inside the L2 cache,
-# so the big pre-pool tensor is never written to memory (forward or backward).
+# so the big pre-pool tensor is never written to memory (forward or backward). Scaled by the thread
+# count: each thread gets a cache-sized share, and fewer, larger ops mean fewer thread barriers.
 _CHUNK_FLOATS = 1 << 18
+
+
+def _chunk_rows(per_row: int) -> int:
+    return max(1, _CHUNK_FLOATS // per_row)
+
+
+class _one_thread:
+    """The chunk loops run single-threaded: their ops are cache-sized, and intra-op thread barriers on
+    each of them cost more than they gain (badly so when another process holds the other core)."""
+
+    def __enter__(self):
+        self.n = torch.get_num_threads()
+        if self.n != 1:
+            torch.set_num_threads(1)
+
+    def __exit__(self, *exc):
+        if self.n != 1:
+            torch.set_num_threads(self.n)
 
 
 def _overlap_add(blocks, P: int, T: int):
@@ -84,11 +103,12 @@ class _ConvPoolFn(torch.autograd.Function):
         N, T, Fi = x.shape
         Fo = bias.shape[0]
         out = x.new_empty(N, J, Fo)
-        step = max(1, _CHUNK_FLOATS // (J * P * Fo))
-        for n0 in range(0, N, step):
-            n1 = min(N, n0 + step)
-            win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape((n1 - n0) * J, Fi * M)
-            out[n0:n1] = _phase_max((win @ w).view(-1, P, Fo)).view(n1 - n0, J, Fo)
+        step = _chunk_rows(J * P * Fo)
+        with _one_thread():
+            for n0 in range(0, N, step):
+                n1 = min(N, n0 + step)
+                win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape((n1 - n0) * J, Fi * M)
+                out[n0:n1] = _phase_max((win @ w).view(-1, P, Fo)).view(n1 - n0, J, Fo)
         ctx.save_for_backward(x, w, out)
         ctx.P, ctx.M, ctx.J = P, M, J
         return out + bias
@@ -104,16 +124,17 @@ class _ConvPoolFn(torch.autograd.Function):
         dw = torch.zeros_like(w)
         dx = torch.empty_like(x) if need_x else None
         wt = w.T
-        step = max(1, _CHUNK_FLOATS // (J * P * Fo))
-        for n0 in range(0, N, step):
-            n1 = min(N, n0 + step)
-            n = n1 - n0
-            win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape(n * J, Fi * M)
-            gz = _phase_max_grad((win @ w).view(-1, P, Fo), vmax[n0:n1].view(-1, Fo),
-                                 g[n0:n1].view(-1, Fo)).view(n * J, P * Fo)
-            dw.addmm_(win.T, gz)
-            if need_x:
-                dx[n0:n1] = _overlap_add((gz @ wt).view(n, J, Fi, M), P, T)
+        step = _chunk_rows(J * P * Fo)
+        with _one_thread():
+            for n0 in range(0, N, step):
+                n1 = min(N, n0 + step)
+                n = n1 - n0
+                win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape(n * J, Fi * M)
+                gz = _phase_max_grad((win @ w).view(-1, P, Fo), vmax[n0:n1].view(-1, Fo),
+                                     g[n0:n1].view(-1, Fo)).view(n * J, P * Fo)
+                dw.addmm_(win.T, gz)
+                if need_x:
+                    dx[n0:n1] = _overlap_add((gz @ wt).view(n, J, Fi, M), P, T)
         return dx, dw, g.sum(dim=(0, 1)), None, None, None
 
 
