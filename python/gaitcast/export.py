@@ -200,10 +200,22 @@ def export_onnx(module, channels: int, length: int, output_names) -> bytes:
     module = onnx_friendly(module.eval())
     x = torch.zeros(1, channels, length)
     buf = io.BytesIO()
-    with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
-        torch.onnx.export(module, (x,), buf, dynamo=False, opset_version=OPSET, input_names=["window"],
-                          output_names=list(output_names), do_constant_folding=True)
+    mha = getattr(torch.backends, "mha", None)
+    fastpath = mha.get_fastpath_enabled() if mha else None
+    try:
+        if mha:
+            mha.set_fastpath_enabled(False)  # the fused encoder-layer kernel has no ONNX form
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+            torch.onnx.export(module, (x,), buf, dynamo=False, opset_version=OPSET, input_names=["window"],
+                              output_names=list(output_names), do_constant_folding=True)
+    except torch.onnx.errors.OnnxExporterError as e:
+        first = str(e).splitlines()[0]
+        raise BundleError(f"{type(module).__name__} cannot be exported to ONNX opset {OPSET}: {first}. "
+                          "This model cannot run in the C++ runtime; export another model") from None
+    finally:
+        if mha:
+            mha.set_fastpath_enabled(fastpath)
     data = buf.getvalue()
     model = onnx.load_from_string(data)
     onnx.checker.check_model(model, full_check=True)
@@ -317,6 +329,35 @@ def real_windows(raw: np.ndarray, fs: float, design, mean, std, length: int, n: 
     return np.stack([x[e - length + 1:e + 1].T for e in ends]).astype(np.float32)
 
 
+def main_export_module(net):
+    """The module traced as model.onnx for a trained network: the training side's GaitModelExport for
+    Table I models (proposed, stcnn, adabn), an angle wrapper for the other baselines."""
+    if any(hasattr(net, h) for h in ("pattern_head", "angle_head")):
+        from gaitcast.training.models.proposed import GaitModelExport
+
+        return GaitModelExport(net).eval()
+    return _angle_export(net)
+
+
+def _angle_export(net):
+    """A baseline (LSTM, TCN, Transformer, ...) as model.onnx: window -> angle (1, 1) in degrees."""
+    import torch
+
+    class _AngleExport(torch.nn.Module):
+        def __init__(self, inner):
+            super().__init__()
+            self.inner = inner
+
+        def forward(self, window):
+            out = self.inner(window)
+            a = out["angle"] if isinstance(out, dict) else out
+            if hasattr(self.inner, "target_std"):
+                a = a * self.inner.target_std[0:1] + self.inner.target_mean[0:1]
+            return a
+
+    return _AngleExport(net).eval()
+
+
 def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw=None, int8: bool = False) -> dict:
     """Export a run folder written by gaitcast.training (`load_run`) to a bundle; see export_models.
     data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check."""
@@ -327,7 +368,8 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
 
     r = load_run(run)
     L, S, H = r.spec.samples(r.fs)
-    timing, model = r.export_modules()
+    timing, _ = r.export_modules()
+    model = main_export_module(r.model)
     decoupled = bool(getattr(r.model, "decouple", False))
     use_filter = r.uses_filter
     if use_filter and timing is None:

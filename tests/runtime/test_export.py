@@ -90,3 +90,26 @@ def test_export_refuses_to_overwrite_and_writes_nothing_half(exported, tmp_path)
     with pytest.raises(ConfigError, match="needs the principal mask and the timing predictor"):
         write_bundle(tmp_path / "x", **{**args, "activation_filter": True})
     assert not (tmp_path / "x").exists() and not list(tmp_path.glob(".x.*"))
+
+
+@pytest.mark.parametrize("name", ["stcnn", "lstm", "tcn", "transformer"])
+def test_baselines_export_and_match_torch(name):
+    import torch
+
+    from gaitcast.export import export_onnx, main_export_module
+    from gaitcast.training.models import build_model
+
+    torch.manual_seed(0)
+    m = main_export_module(build_model(name, SMALL["C"], SMALL["L"]).eval())
+    data = export_onnx(m, SMALL["C"], SMALL["L"], ("angle",))
+    assert onnx_vs_torch(m, data, _random_windows(3, SMALL["C"], SMALL["L"])) <= PARITY_TOL
+
+
+def test_a_model_onnx_cannot_express_is_refused_by_name():
+    from gaitcast.errors import BundleError
+    from gaitcast.export import export_onnx, main_export_module
+    from gaitcast.training.models import build_model
+
+    m = main_export_module(build_model("timesnet", SMALL["C"], SMALL["L"]).eval())
+    with pytest.raises(BundleError, match=r"cannot be exported to ONNX opset 17: .*fft_rfft"):
+        export_onnx(m, SMALL["C"], SMALL["L"], ("angle",))

@@ -64,7 +64,11 @@ def run(args) -> int:
             raise BundleError(f"--engine torch needs the trained run: pass --run RUN (the bundle names {run_path!r})")
         from gaitcast.training.run import load_run
 
-        timing, model = load_run(run_path).export_modules()
+        from gaitcast.export import main_export_module
+
+        r = load_run(run_path)
+        timing = r.export_modules()[0] if man["models"].get("timing") else None
+        model = main_export_module(r.model)
         res = P.offline_predict(man, raw, *P.torch_functions(timing, model, man["variant"]["decoupled"]))
     P.write_csv(args.out, res)
     n = len(res["sample_index"])
