@@ -11,14 +11,17 @@ from gaitcast.training.models.plain import PlainGaitModel, copy_into_fast  # noq
 from gaitcast.training.models.proposed import GaitModel  # noqa: E402
 
 
-@pytest.mark.parametrize("fi,fo,k,p,T", [(1, 16, 6, 5, 120), (16, 16, 5, 5, 59), (3, 4, 2, 3, 50)])
-def test_convpool_equals_conv1d_maxpool_outputs_and_gradients(fi, fo, k, p, T, monkeypatch):
+@pytest.mark.parametrize("fi,fo,k,p,T,slope", [(1, 16, 6, 5, 120, 0.2), (16, 16, 5, 5, 59, 0.2),
+                                              (3, 4, 2, 3, 50, None)])
+def test_convpool_equals_conv1d_maxpool_outputs_and_gradients(fi, fo, k, p, T, slope, monkeypatch):
     monkeypatch.setattr(layers, "_CHUNK_FLOATS", 997)  # many ragged chunks
     torch.manual_seed(0)
-    m = ConvPool(fi, fo, k, p).double()
+    m = ConvPool(fi, fo, k, p, slope).double()
     x = torch.randn(7, T, fi, dtype=torch.float64, requires_grad=True)
     y = m(x)
     ref = F.max_pool1d(F.conv1d(x.transpose(1, 2), m.weight, m.bias), p).transpose(1, 2)
+    if slope is not None:
+        ref = F.leaky_relu(ref, slope)
     assert y.shape == ref.shape
     torch.testing.assert_close(y, ref, rtol=0, atol=1e-12)
     g = torch.randn_like(y)

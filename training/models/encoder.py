@@ -21,7 +21,6 @@ nn.Conv2d stack in plain.py (tested).
 from __future__ import annotations
 
 import torch.nn as nn
-import torch.nn.functional as F
 
 from gaitcast.training.models.layers import ChannelsLastBN, ConvPool, SpatialConv
 
@@ -51,9 +50,9 @@ class Encoder(nn.Module):
                               f"(needs at least {POOL * (POOL * 1 + KERNELS[1] - 1) + KERNELS[0] - 1} samples)")
         self.channels, self.length, self.t1, self.t2 = channels, length, t1, t2
         self.spatial = SpatialConv(channels, channels)
-        self.block1 = ConvPool(1, FILTERS, KERNELS[0], POOL)
+        self.block1 = ConvPool(1, FILTERS, KERNELS[0], POOL, SLOPE)
         self.bn1 = ChannelsLastBN(FILTERS)
-        self.block2 = ConvPool(FILTERS, FILTERS, KERNELS[1], POOL)
+        self.block2 = ConvPool(FILTERS, FILTERS, KERNELS[1], POOL, SLOPE)
         self.bn2 = ChannelsLastBN(FILTERS)
 
     @property
@@ -67,6 +66,6 @@ class Encoder(nn.Module):
     def forward(self, x):  # (B, C, L) -> (B, C*T2*16)
         B, C, L = x.shape
         h = self.spatial(x).reshape(B * C, L, 1)                 # (B*C, L, 1)
-        h = self.bn1(F.leaky_relu(self.block1(h), SLOPE))        # (B*C, T1, 16)
-        h = self.bn2(F.leaky_relu(self.block2(h), SLOPE))        # (B*C, T2, 16)
+        h = self.bn1(self.block1(h))      # conv+pool+LeakyReLU fused: (B*C, T1, 16)
+        h = self.bn2(self.block2(h))      # (B*C, T2, 16)
         return h.reshape(B, -1)                                   # (B, C*T2*16)

@@ -99,29 +99,34 @@ class _ConvPoolFn(torch.autograd.Function):
     output) only ever exists one cache-sized chunk at a time; backward recomputes it per chunk."""
 
     @staticmethod
-    def forward(ctx, x, w, bias, P: int, M: int, J: int):
+    def forward(ctx, x, w, bias, P: int, M: int, J: int, slope):
         N, T, Fi = x.shape
         Fo = bias.shape[0]
         out = x.new_empty(N, J, Fo)
+        vmax = x.new_empty(N, J, Fo)  # pooled pre-activation without bias, saved for backward
         step = _chunk_rows(J * P * Fo)
         with _one_thread():
             for n0 in range(0, N, step):
                 n1 = min(N, n0 + step)
                 win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape((n1 - n0) * J, Fi * M)
-                out[n0:n1] = _phase_max((win @ w).view(-1, P, Fo)).view(n1 - n0, J, Fo)
-        ctx.save_for_backward(x, w, out)
-        ctx.P, ctx.M, ctx.J = P, M, J
-        return out + bias
+                v = _phase_max((win @ w).view(-1, P, Fo))
+                vmax[n0:n1] = v.view(n1 - n0, J, Fo)
+                v.add_(bias)
+                out[n0:n1] = (F.leaky_relu(v, slope) if slope is not None else v).view(n1 - n0, J, Fo)
+        ctx.save_for_backward(x, w, vmax, bias)
+        ctx.P, ctx.M, ctx.J, ctx.slope = P, M, J, slope
+        return out
 
     @staticmethod
     def backward(ctx, g):
-        x, w, vmax = ctx.saved_tensors
-        P, M, J = ctx.P, ctx.M, ctx.J
+        x, w, vmax, bias = ctx.saved_tensors
+        P, M, J, slope = ctx.P, ctx.M, ctx.J, ctx.slope
         N, T, Fi = x.shape
         Fo = g.shape[-1]
         g = g.contiguous()
         need_x = ctx.needs_input_grad[0]
         dw = torch.zeros_like(w)
+        db = torch.zeros_like(bias)
         dx = torch.empty_like(x) if need_x else None
         wt = w.T
         step = _chunk_rows(J * P * Fo)
@@ -129,24 +134,30 @@ class _ConvPoolFn(torch.autograd.Function):
             for n0 in range(0, N, step):
                 n1 = min(N, n0 + step)
                 n = n1 - n0
+                vm = vmax[n0:n1].view(-1, Fo)
+                gv = g[n0:n1].view(-1, Fo)
+                if slope is not None:  # through LeakyReLU, at the pre-activation max + bias
+                    gv = torch.ops.aten.leaky_relu_backward(gv, vm + bias, slope, False)
+                db += gv.sum(dim=0)
                 win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape(n * J, Fi * M)
-                gz = _phase_max_grad((win @ w).view(-1, P, Fo), vmax[n0:n1].view(-1, Fo),
-                                     g[n0:n1].view(-1, Fo)).view(n * J, P * Fo)
+                gz = _phase_max_grad((win @ w).view(-1, P, Fo), vm, gv).view(n * J, P * Fo)
                 dw.addmm_(win.T, gz)
                 if need_x:
                     dx[n0:n1] = _overlap_add((gz @ wt).view(n, J, Fi, M), P, T)
-        return dx, dw, g.sum(dim=(0, 1)), None, None, None
+        return dx, dw, db, None, None, None, None
 
 
 class ConvPool(nn.Module):
-    """Temporal conv (kernel K, no padding) followed by max-pool (kernel = stride = P), channels-last.
+    """Temporal conv (kernel K, no padding) followed by max-pool (kernel = stride = P), channels-last,
+    and LeakyReLU(slope) when `slope` is given (fused: applied per cache-sized chunk).
 
     (N, T, F_in) -> (N, floor((T - K + 1) / P), F_out). Weight layout = nn.Conv1d: (F_out, F_in, K).
     """
 
-    def __init__(self, in_features: int, out_features: int, kernel: int, pool: int):
+    def __init__(self, in_features: int, out_features: int, kernel: int, pool: int,
+                 slope: float | None = None):
         super().__init__()
-        self.kernel, self.pool = kernel, pool
+        self.kernel, self.pool, self.slope = kernel, pool, slope
         self.weight = nn.Parameter(torch.empty(out_features, in_features, kernel))
         self.bias = nn.Parameter(torch.empty(out_features))
         bound = 1.0 / math.sqrt(in_features * kernel)
@@ -170,8 +181,9 @@ class ConvPool(nn.Module):
             # export path: plain ops (ONNX has no custom autograd functions)
             win = x[:, : (J - 1) * P + M].unfold(1, M, P).reshape(N * J, Fi * M)
             z = (win @ self.polyphase_weight()).view(N * J, P, -1)        # (N*J, P, F_out)
-            return (z.amax(dim=1) + self.bias).view(N, J, -1)
-        return _ConvPoolFn.apply(x.contiguous(), self.polyphase_weight(), self.bias, P, M, J)
+            y = (z.amax(dim=1) + self.bias).view(N, J, -1)
+            return F.leaky_relu(y, self.slope) if self.slope is not None else y
+        return _ConvPoolFn.apply(x.contiguous(), self.polyphase_weight(), self.bias, P, M, J, self.slope)
 
 
 class _BlockOverlapAdd(torch.autograd.Function):
