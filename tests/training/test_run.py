@@ -147,3 +147,19 @@ def test_channel_mismatch_between_recordings_and_with_the_model(finished_run, ti
 def test_load_run_of_an_unfinished_folder(tmp_path):
     with pytest.raises(BundleError, match="not a finished run folder"):
         load_run(tmp_path)
+
+
+def test_config_file_merges_and_is_checked(tmp_path):
+    good = tmp_path / "good.toml"
+    good.write_text('[main]\nepochs = 7\n[model]\nname = "lstm"\n')
+    cfg = load_config(good, overrides={"main": {"patience": "3"}})
+    assert cfg["main"]["epochs"] == 7 and cfg["main"]["patience"] == 3 and cfg["model"]["name"] == "lstm"
+    assert cfg["optim"]["lr"] == 0.0025  # untouched defaults stay the paper's
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[optim]\nlearning_rate = 0.1\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml.*unknown key optim\.learning_rate"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="main.epochs: expected int"):
+        load_config(overrides={"main": {"epochs": "many"}})
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "missing.toml")
