@@ -189,3 +189,20 @@ def test_faster_replay_runs_the_loop_faster_and_keeps_stream_time(tmp_path):
     ok = np.isfinite(c["true_deg"])
     assert ok.sum() > 50
     np.testing.assert_allclose(c["true_deg"][ok], want[ok], atol=1e-6)
+
+
+def test_device_fault_is_not_re_enabled_before_its_cooldown(tmp_path):
+    """An overheating joint (the simulator's --temp-rise) faults: the session learns why from
+    STATUS, stops sending, and does not hammer CLEAR_FAULTS + ENABLE while it is hot."""
+    rec = bundle_recording(repeats=2)    # 6 s
+    s, log, dev, rt = _run(tmp_path, "uart", recording=rec, faults=["--temp-rise", "1.5:100"])
+    ev = log.meta["events"]
+    faults = " ".join(e.get("faults", "") for e in ev if e["kind"] in ("device_fault", "enable_refused"))
+    assert "over_temperature" in faults
+    assert any(e["kind"] == "safe_state" for e in ev)
+    t_fault = min(e["t_us"] for e in ev if e["kind"] == "safe_state")
+    # No re-enable within the cooldown (5 s) of the fault, so at most the start's ENABLE here.
+    assert [e for e in ev if e["kind"] == "enabled" and e["t_us"] > t_fault] == []
+    c = log.columns
+    after = c["t_ready_us"] > t_fault + 100_000
+    assert after.any() and not np.any(c["action"][after] == "sent")

@@ -18,10 +18,15 @@ Documented in docs/online.md ("Faults and the safety policy"); the numbers are t
 | CRC / frame errors             | the link's counters and the device's STATUS  | counted and reported; the frames are     |
 |                                | (asked every `status_every_s`)               | dropped by the decoders; the targets     |
 |                                |                                              | they carried get no telemetry            |
-| device watchdog / SAFE / FAULT | TELEMETRY state and fault bits, NACK 3       | SAFE host-side: no targets until the next|
-|                                |                                              | clean prediction, then CLEAR_FAULTS +    |
+| device watchdog / SAFE / FAULT | TELEMETRY state and fault bits, NACK 3 (then | SAFE host-side: no targets until the next|
+|                                | STATUS says why)                             | clean prediction, then CLEAR_FAULTS +    |
 |                                |                                              | ENABLE (the device rate-limits from its  |
-|                                |                                              | measured angle: no jump)                 |
+|                                |                                              | measured angle: no jump). After FAULT    |
+|                                |                                              | (over-temperature, tracking error) not   |
+|                                |                                              | before `fault_cooldown_s`; an ENABLE the |
+|                                |                                              | device refuses, or `storm_recoveries`    |
+|                                |                                              | re-enables within `storm_window_s`, backs|
+|                                |                                              | off 5 s, 10 s, ... 60 s                  |
 | Ctrl-C / SIGTERM               | signal handler                               | stop the loop, DISABLE, flush the log,   |
 |                                |                                              | print the summary                        |
 
@@ -42,6 +47,11 @@ class FaultPolicy:
     reconnect_s: float = 0.5    # STATUS probe interval while the device is lost
     telemetry_wait_s: float = 0.5   # a target's reply later than this is logged without one
     status_every_s: float = 1.0     # GET_STATUS while running: the device's own error counters
+    fault_cooldown_s: float = 5.0   # after the device reports FAULT (over-temperature, tracking
+                                    # error): no re-enable before this
+    storm_recoveries: int = 3       # this many re-enables within storm_window_s ...
+    storm_window_s: float = 10.0
+    storm_backoff_s: float = 5.0    # ... and the next waits 5 s, then 10, 20, ... up to 60 s
 
 
 # Host-side session states.

@@ -97,6 +97,10 @@ class OnlineSession:
         self._lost_probe_us = 0
         self._crc_seen = 0
         self._link_errors_seen: dict[str, int] = {}
+        self._recoveries = collections.deque()   # host times of re-enables after a safe state
+        self._next_recovery_us = 0
+        self._storms = 0
+        self._status_wanted = False
         self._device_faults_seen = 0
 
     # ---- helpers -----------------------------------------------------------------------------
@@ -269,9 +273,11 @@ class OnlineSession:
             routine = (self.sink.has_device and self.state == P.RUN
                        and now - self._lost_probe_us > pol.status_every_s * 1e6
                        and 0 <= now - self._last_reply_us < 5000)
-        if routine:
+        if self._status_wanted:          # the device refused a target: ask it why
+            routine, self._status_wanted = True, False
+        if routine:   # just after a reply, the next target is ~a period away: 20 ms is safe
             self._lost_probe_us = now
-            self._probe_device()
+            self._probe_device(timeout_s=0.02)
         for row in done:
             self._finish(row)
         if probe:
@@ -292,14 +298,15 @@ class OnlineSession:
                     if self.state in (P.RUN, P.HOLD):
                         self.state = P.SAFE
                         self.event("safe_state", reason="device refused targets: not active (NACK 3)")
+                        self._status_wanted = True     # ask the device why
             if self.counters[f"reported_{kind}"] < 20:   # the log keeps the first 20 of each kind
                 self.counters[f"reported_{kind}"] += 1
                 self.event("link_errors", error=kind, new=new, total=n)
         self._link_errors_seen = errs
 
-    def _probe_device(self) -> None:
+    def _probe_device(self, timeout_s: float | None = None) -> None:
         try:
-            st = self.sink.get_status()
+            st = self.sink.get_status(timeout_s)
         except Exception as exc:
             self.counters["status_probe_failed"] += 1
             if self.counters["status_probe_failed"] == 1:
@@ -352,6 +359,9 @@ class OnlineSession:
             if new & 1:
                 self.counters["watchdog_trips"] += 1
         self._device_faults_seen = faults
+        if state == 3:    # FAULT (over-temperature, tracking error): let the device cool down
+            self._next_recovery_us = max(self._next_recovery_us,
+                                         now_us() + int(self.policy.fault_cooldown_s * 1e6))
         if state != 1:   # IDLE, SAFE or FAULT while the host thinks it is tracking
             with self._lock:
                 if self.state in (P.RUN, P.HOLD):
@@ -360,13 +370,31 @@ class OnlineSession:
 
     # ---- main thread -------------------------------------------------------------------------
 
+    def _backoff(self, why: str) -> None:
+        self._storms += 1
+        wait = min(60.0, self.policy.storm_backoff_s * 2 ** (self._storms - 1))
+        self._next_recovery_us = now_us() + int(wait * 1e6)
+        self.event("recovery_backoff", reason=why, wait_s=wait)
+
     def _enable(self, why: str) -> None:
         try:
-            self.sink.enable()
+            st = self.sink.enable()
         except Exception as exc:
-            self.event("enable_failed", error=str(exc))
+            refused = "refused" in str(exc) or "NACK" in str(exc)
             with self._lock:
-                self.state = P.LOST
+                self.state, self._want_enable = (P.SAFE if refused else P.LOST), False
+            self.event("enable_refused" if refused else "enable_failed", error=str(exc))
+            if refused:
+                self._status_wanted = True
+                self._backoff("the device refused ENABLE")
+            return
+        if st is not None and int(getattr(st, "state", 1)) != 1:
+            with self._lock:
+                self.state, self._want_enable = P.SAFE, False
+            names = [n for b, n in _FAULT_NAMES.items() if int(st.faults) & b]
+            self.event("enable_refused", device_state=_STATE_NAMES.get(st.state, st.state),
+                       faults=",".join(names))
+            self._backoff("the device refused ENABLE")
             return
         with self._lock:
             self.state = P.RUN
@@ -376,6 +404,15 @@ class OnlineSession:
             self._last_reply_us = max(self._last_reply_us, now_us())
         self.counters["enables"] += 1
         self.event("enabled", reason=why)
+        if why != "session start":
+            now = now_us()
+            self._recoveries.append(now)
+            while self._recoveries and self._recoveries[0] < now - self.policy.storm_window_s * 1e6:
+                self._recoveries.popleft()
+            if len(self._recoveries) >= self.policy.storm_recoveries:
+                self._recoveries.clear()
+                self._backoff(f"{self.policy.storm_recoveries} recoveries within "
+                              f"{self.policy.storm_window_s:g} s")
 
     def _policy_tick(self, now: int, stalled: bool) -> None:
         # A target missing for 1.5 periods is replaced by the last safe one (HOLD) well before
@@ -402,7 +439,7 @@ class OnlineSession:
             want = self._want_enable
         if disable:
             self._disable_quietly()
-        if want:
+        if want and now >= self._next_recovery_us:
             self._enable("clean prediction after a safe state")
 
     def _send_hold(self, row: dict) -> None:

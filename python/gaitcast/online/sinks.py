@@ -73,10 +73,10 @@ class TargetSink:
         """CLEAR_FAULTS then ENABLE: the device starts from its measured angle, rate limited, and
         accepts any first sequence number (no target of an earlier run can be replayed)."""
         if self.link is None:
-            return
+            return None
         with self._lock:
             self.link.clear_faults()
-            self.link.enable()
+            return self.link.enable()     # the device's STATUS after ENABLE
 
     def disable(self) -> None:
         if self.link is None:
@@ -84,11 +84,20 @@ class TargetSink:
         with self._lock:
             self.link.disable()
 
-    def get_status(self):
+    def get_status(self, timeout_s: float | None = None):
+        """STATUS from the device. `timeout_s` bounds how long the link lock is held: a routine
+        probe must never make the loop's next target wait behind a lost reply."""
         if self.link is None:
             return None
         with self._lock:
-            return self.link.get_status()
+            old = getattr(self.link, "timeout_s", None)
+            if timeout_s is not None and old is not None:
+                self.link.timeout_s = timeout_s
+            try:
+                return self.link.get_status()
+            finally:
+                if timeout_s is not None and old is not None:
+                    self.link.timeout_s = old
 
     def send(self, angle_deg: float, velocity_dps: float, t_emg_us: int, flags: int) -> tuple[int, int]:
         """Send one target; returns (seq, host time the frame was written)."""
