@@ -83,3 +83,45 @@ def test_finetune_calibration_of_a_trained_run(tmp_path):
     np.testing.assert_allclose(man["calibration"]["mean"], prov["mean"])
     rt = Runtime(tmp_path / "calibrated")
     assert len(rt.process(target.emg[:1000])) > 0
+
+
+def test_calibration_from_lsl_with_angle_labels_from_a_second_stream(tmp_path):
+    """lsl-replay --with-angle publishes NAME and NAME-angle; calibration aligns the angle on LSL
+    timestamps, so the labels it derives match the recording's angle at the walk's samples."""
+    import threading
+
+    need_runtime()
+    from gaitcast.online import calibrate as C
+    from gaitcast.online.labels import LslAngleLabels
+    from gaitcast.online.lsl_outlet import LslReplay
+    from gaitcast.online.sources.lsl import LslSource
+
+    rec = bundle_recording(repeats=2)
+    pub = LslReplay(rec, "gc-calib-test", speed=2.0, with_angle=True)
+    src = LslSource("gc-calib-test", resolve_timeout_s=10)
+    labels = LslAngleLabels("gc-calib-test-angle", timeout_s=10)
+    got = {}
+    real_labels = labels.__call__
+
+    def spy(first, n, stamps):
+        got["first"], got["n"] = first, n
+        got["angle"], got["fs"] = real_labels(first, n, stamps)
+        return got["angle"], got["fs"]
+
+    th = threading.Thread(target=lambda: (pub.wait_for_consumers(10), pub.run()), daemon=True)
+    th.start()
+    try:
+        C.calibrate_bundle(BUNDLE, src, tmp_path / "cal", rest_s=1.0, walk_s=1.5, labels=spy,
+                           finetune=False, progress=lambda m: None)
+    finally:
+        pub.stop()
+        th.join(5)
+        src.close()
+    assert got["n"] == 750 and got["fs"] is None and got["angle"].size == 750   # on the EMG timeline
+    t = (got["first"] + np.arange(got["n"])) / 500.0
+    want = np.interp(t, np.arange(rec.angle.size) / rec.angle_fs, rec.angle)
+    # LSL stamps chunks on push; alignment within a block (10 ms) is what it can give.
+    # LSL stamps a chunk when it is pushed, so the alignment is good to about one 10 ms block:
+    # at 2x speed and a 1 Hz, 20 deg-amplitude angle that is at most ~2.5 deg.
+    err = np.abs(got["angle"] - want)
+    assert np.mean(err) < 1.5 and np.max(err) < 4.0

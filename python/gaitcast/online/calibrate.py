@@ -166,6 +166,7 @@ def calibrate_bundle(bundle, source, out, rest_s: float = 20.0, walk_s: float = 
         angle, afs = labels_from_source(source, first, walk.shape[0])
     else:
         angle, afs = labels(first, walk.shape[0], stamps)
+        afs = fs if afs is None else afs     # None: one label per EMG sample
     prov = {
         "time_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "from_bundle": str(bundle.resolve()), "from_models_sha256": _sha_of_models(bundle, man),

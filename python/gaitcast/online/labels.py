@@ -45,8 +45,7 @@ class LslAngleLabels:
         if ts.size < 2 or ts[0] > t[0] or ts[-1] < t[-1]:
             raise DataError("labels: the angle stream does not cover the walk (started late or stopped); "
                             "start the angle stream before calibrating")
-        fs = (n - 1) / (t[-1] - t[0])
-        return np.interp(t, ts, v), float(fs)
+        return np.interp(t, ts, v), None     # one value per EMG sample: on the EMG timeline
 
 
 class FileLabels:
