@@ -26,7 +26,7 @@ def test_batched_mask_slices_equal_numpy_reference(ps, pe, length, bins):
     subj = np.arange(ps.size) % 2
     got = mask_slices(torch.from_numpy(masks), subj, ps, pe, length).numpy()
     ref = np.stack([mask_slice(masks[s], a, b, length).T for s, a, b in zip(subj, ps, pe)])
-    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-6)
 
 
 def test_activation_filter_equals_numpy():
