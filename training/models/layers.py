@@ -59,24 +59,35 @@ class _one_thread:
             torch.set_num_threads(self.n)
 
 
-def _overlap_add(blocks, P: int, T: int):
-    """(n, J, Fi, M) per-window gradients -> (n, T, Fi): window j tap m adds to sample j*P + m."""
+def _overlap_add(blocks, P: int, T: int, out=None):
+    """(n, J, Fi, M) per-window gradients -> (n, T, Fi): window j tap m adds to sample j*P + m.
+    Writes into `out` (n, T, Fi) when given."""
     n, J, Fi, M = blocks.shape
     Q = -(-M // P)
     b = F.pad(blocks, (0, Q * P - M)).view(n, J, Fi, Q, P).permute(0, 1, 3, 4, 2)  # (n, J, Q, P, Fi)
-    out = blocks.new_zeros(n, (J + Q - 1) * P, Fi)
-    v = out.view(n, J + Q - 1, P, Fi)
-    for q in range(Q):
+    if out is None:
+        out = blocks.new_empty(n, T, Fi)
+    covered = min(T, (J + Q - 1) * P)
+    if covered == (J + Q - 1) * P:
+        acc = out[:, :covered]
+    else:
+        acc = blocks.new_empty(n, (J + Q - 1) * P, Fi)
+    v = acc.view(n, J + Q - 1, P, Fi)
+    v[:, :J].copy_(b[:, :, 0])
+    v[:, J:].zero_()
+    for q in range(1, Q):
         v[:, q:q + J] += b[:, :, q]
-    if out.shape[1] >= T:
-        return out[:, :T]
-    return F.pad(out, (0, 0, 0, T - out.shape[1]))
+    if acc.data_ptr() != out.data_ptr():
+        out[:, :covered].copy_(acc[:, :covered])
+    if covered < T:
+        out[:, covered:].zero_()
+    return out
 
 
-def _phase_max(z):
+def _phase_max(z, out=None):
     """(rows, P, F) -> (rows, F) max over P: chained elementwise maximum (much faster here than
     max/amax over a middle dimension)."""
-    v = torch.maximum(z[:, 0], z[:, 1])
+    v = torch.maximum(z[:, 0], z[:, 1], out=out)
     for r in range(2, z.shape[1]):
         torch.maximum(v, z[:, r], out=v)
     return v
@@ -109,10 +120,10 @@ class _ConvPoolFn(torch.autograd.Function):
             for n0 in range(0, N, step):
                 n1 = min(N, n0 + step)
                 win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape((n1 - n0) * J, Fi * M)
-                v = _phase_max((win @ w).view(-1, P, Fo))
-                vmax[n0:n1] = v.view(n1 - n0, J, Fo)
-                v.add_(bias)
-                out[n0:n1] = (F.leaky_relu(v, slope) if slope is not None else v).view(n1 - n0, J, Fo)
+                v = _phase_max((win @ w).view(-1, P, Fo), out=vmax[n0:n1].view(-1, Fo))
+                o = torch.add(v, bias, out=out[n0:n1].view(-1, Fo))
+                if slope is not None:
+                    F.leaky_relu_(o, slope)
         ctx.save_for_backward(x, w, vmax, bias)
         ctx.P, ctx.M, ctx.J, ctx.slope = P, M, J, slope
         return out
@@ -143,7 +154,7 @@ class _ConvPoolFn(torch.autograd.Function):
                 gz = _phase_max_grad((win @ w).view(-1, P, Fo), vm, gv).view(n * J, P * Fo)
                 dw.addmm_(win.T, gz)
                 if need_x:
-                    dx[n0:n1] = _overlap_add((gz @ wt).view(n, J, Fi, M), P, T)
+                    _overlap_add((gz @ wt).view(n, J, Fi, M), P, T, out=dx[n0:n1])
         return dx, dw, db, None, None, None, None
 
 
