@@ -31,18 +31,22 @@ def test_convpool_equals_conv1d_maxpool_outputs_and_gradients(fi, fo, k, p, T, s
         torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
 
 
-@pytest.mark.parametrize("fi,fo,k,s,J", [(16, 16, 5, 5, 11), (16, 1, 6, 5, 59), (2, 3, 7, 2, 9)])
-def test_upconvtranspose_equals_upsample_convtranspose(fi, fo, k, s, J):
+@pytest.mark.parametrize("fi,fo,k,s,J,slope", [(16, 16, 5, 5, 11, 0.2), (16, 1, 6, 5, 59, None),
+                                              (2, 3, 7, 2, 9, 0.2)])
+def test_upconvtranspose_equals_upsample_convtranspose(fi, fo, k, s, J, slope, monkeypatch):
+    monkeypatch.setattr(layers, "_CHUNK_FLOATS", 1009)  # many ragged chunks
     torch.manual_seed(1)
-    m = UpConvTranspose(fi, fo, k, s).double()
+    m = UpConvTranspose(fi, fo, k, s, slope).double()
     z = torch.randn(5, J, fi, dtype=torch.float64, requires_grad=True)
     y = m(z)
     up = F.interpolate(z.transpose(1, 2), scale_factor=s, mode="nearest")
     ref = F.conv_transpose1d(up, m.weight, m.bias).transpose(1, 2)
+    if slope is not None:
+        ref = F.leaky_relu(ref, slope)
     torch.testing.assert_close(y, ref, rtol=0, atol=1e-12)
     g = torch.randn_like(y)
-    a = torch.autograd.grad((y * g).sum(), (z, m.weight))
-    b = torch.autograd.grad((ref * g).sum(), (z, m.weight))
+    a = torch.autograd.grad((y * g).sum(), (z, m.weight, m.bias))
+    b = torch.autograd.grad((ref * g).sum(), (z, m.weight, m.bias))
     for u, v in zip(a, b):
         torch.testing.assert_close(u, v, rtol=1e-10, atol=1e-10)
 

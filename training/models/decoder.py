@@ -40,7 +40,7 @@ class ActivationDecoder(nn.Module):
         super().__init__()
         self.channels, self.length = channels, length
         self.t2 = encoder_lengths(length)[1]
-        self.up1 = UpConvTranspose(FILTERS, FILTERS, KERNELS[1], POOL)
+        self.up1 = UpConvTranspose(FILTERS, FILTERS, KERNELS[1], POOL, SLOPE)
         self.bn1 = ChannelsLastBN(FILTERS)
         self.up2 = UpConvTranspose(FILTERS, 1, KERNELS[0], POOL)
         self.spatial = SpatialConv(channels, channels)
@@ -48,7 +48,7 @@ class ActivationDecoder(nn.Module):
     def forward(self, h):  # (B, C*T2*16) -> (B, C, L)
         B = h.shape[0]
         z = h.reshape(B * self.channels, self.t2, FILTERS)        # (B*C, T2, 16)
-        z = self.bn1(F.leaky_relu(self.up1(z), SLOPE))            # (B*C, 5*T2+4, 16)
+        z = self.bn1(self.up1(z))          # upsample+convT+LeakyReLU fused: (B*C, 5*T2+4, 16)
         z = self.up2(z).reshape(B, self.channels, -1)             # (B, C, L')
         z = fit_length(z, self.length)                            # (B, C, L)
         return torch.sigmoid(self.spatial(z))                     # (B, C, L)

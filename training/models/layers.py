@@ -197,34 +197,76 @@ class ConvPool(nn.Module):
         return _ConvPoolFn.apply(x.contiguous(), self.polyphase_weight(), self.bias, P, M, J, self.slope)
 
 
-class _BlockOverlapAdd(torch.autograd.Function):
-    """(N, J, Q, S, F) -> (N, J + Q - 1, S, F): block q of row j adds onto output block j + q.
-    Written as a Function because autograd of the sliced in-place sum allocates a zero tensor per q."""
+class _UpConvFn(torch.autograd.Function):
+    """Stride-S transposed conv as a GEMM + overlap-add (+ bias, + LeakyReLU), chunked over rows so
+    the (Q*S/1)-times larger per-input contribution tensor only exists one cache-sized chunk at a time."""
 
     @staticmethod
-    def forward(ctx, y):
-        N, J, Q, S, Fo = y.shape
-        out = y.new_zeros(N, J + Q - 1, S, Fo)
-        for q in range(Q):
-            out[:, q:q + J] += y[:, :, q]
-        ctx.Q, ctx.J = Q, J
+    def forward(ctx, z, w, bias, Q: int, S: int, Lout: int, slope):
+        N, J, Fi = z.shape
+        Fo = bias.shape[0]
+        out = z.new_empty(N, Lout, Fo)
+        step = _chunk_rows(J * Q * S * Fo)
+        with _one_thread():
+            acc = z.new_empty(min(step, N), J + Q - 1, S, Fo)
+            for n0 in range(0, N, step):
+                n1 = min(N, n0 + step)
+                n = n1 - n0
+                y = (z[n0:n1].reshape(n * J, Fi) @ w).view(n, J, Q, S, Fo)
+                a = acc[:n]
+                a[:, :J].copy_(y[:, :, 0])
+                a[:, J:].zero_()
+                for q in range(1, Q):
+                    a[:, q:q + J] += y[:, :, q]
+                o = torch.add(a.view(n, (J + Q - 1) * S, Fo)[:, :Lout], bias, out=out[n0:n1])
+                if slope is not None:
+                    F.leaky_relu_(o, slope)
+        ctx.save_for_backward(z, w, out)
+        ctx.Q, ctx.S, ctx.slope = Q, S, slope
         return out
 
     @staticmethod
     def backward(ctx, g):
-        return torch.stack([g[:, q:q + ctx.J] for q in range(ctx.Q)], dim=2)
+        z, w, out = ctx.saved_tensors
+        Q, S, slope = ctx.Q, ctx.S, ctx.slope
+        N, J, Fi = z.shape
+        Lout, Fo = out.shape[1], out.shape[2]
+        g = g.contiguous()
+        dz = torch.empty_like(z) if ctx.needs_input_grad[0] else None
+        dw = torch.zeros_like(w)
+        db = torch.zeros(Fo, dtype=g.dtype)
+        wt = w.T
+        full = (J + Q - 1) * S
+        step = _chunk_rows(J * Q * S * Fo)
+        with _one_thread():
+            for n0 in range(0, N, step):
+                n1 = min(N, n0 + step)
+                n = n1 - n0
+                gc = g[n0:n1]
+                if slope is not None:  # LeakyReLU keeps the sign, so its output tells the branch
+                    gc = torch.ops.aten.leaky_relu_backward(gc, out[n0:n1], slope, True)
+                db += gc.sum(dim=(0, 1))
+                gp = F.pad(gc, (0, 0, 0, full - Lout)).view(n, J + Q - 1, S, Fo)
+                gy = torch.stack([gp[:, q:q + J] for q in range(Q)], dim=2).view(n * J, Q * S * Fo)
+                zc = z[n0:n1].reshape(n * J, Fi)
+                dw.addmm_(zc.T, gy)
+                if dz is not None:
+                    torch.mm(gy, wt, out=dz[n0:n1].view(n * J, Fi))
+        return dz, dw, db, None, None, None, None
 
 
 class UpConvTranspose(nn.Module):
-    """Nearest upsampling by S, then transposed conv (kernel K), channels-last.
+    """Nearest upsampling by S, then transposed conv (kernel K), channels-last, and LeakyReLU(slope)
+    when `slope` is given (fused into the chunk loop).
 
     (N, J, F_in) -> (N, J*S + K - 1, F_out). Weight layout = nn.ConvTranspose1d: (F_in, F_out, K).
     Equivalent single op: transposed conv with stride S and the kernel box-summed over S taps.
     """
 
-    def __init__(self, in_features: int, out_features: int, kernel: int, scale: int):
+    def __init__(self, in_features: int, out_features: int, kernel: int, scale: int,
+                 slope: float | None = None):
         super().__init__()
-        self.kernel, self.scale = kernel, scale
+        self.kernel, self.scale, self.slope = kernel, scale, slope
         self.weight = nn.Parameter(torch.empty(in_features, out_features, kernel))
         self.bias = nn.Parameter(torch.empty(out_features))
         bound = 1.0 / math.sqrt(out_features * kernel)  # nn.ConvTranspose1d's fan_in convention
@@ -238,9 +280,7 @@ class UpConvTranspose(nn.Module):
         box = sum(F.pad(self.weight, (r, S - 1 - r)) for r in range(S))   # (F_in, F_out, M)
         Q = -(-M // S)                                                      # blocks of S per tap run
         w = F.pad(box, (0, Q * S - M)).permute(0, 2, 1).reshape(Fi, -1)     # (F_in, Q*S*F_out)
-        y = (z.reshape(N * J, Fi) @ w).view(N, J, Q, S, -1)
-        out = _BlockOverlapAdd.apply(y).reshape(N, (J + Q - 1) * S, -1)[:, : J * S + K - 1]
-        return out + self.bias
+        return _UpConvFn.apply(z.contiguous(), w, self.bias, Q, S, J * S + K - 1, self.slope)
 
 
 class ChannelsLastBN(nn.BatchNorm1d):
