@@ -2,11 +2,8 @@
 results.json laid out by hand to pin the ablation and threshold tables' structure."""
 import json
 
-import pytest
-
-from gaitcast.evaluation import report, results_doc
+from gaitcast.evaluation import grid, report, results_doc
 from gaitcast.evaluation.experiment import run_experiment
-from gaitcast.evaluation import grid
 
 
 def per_subject(values):

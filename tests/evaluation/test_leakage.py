@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gaitcast.data import Dataset, Recording, save_dataset
-from gaitcast.evaluation import cell, grid, protocols
+from gaitcast.evaluation import cell, protocols
 
 SPEC = dict(window_s=1.0, stride_s=0.05, horizon_s=0.05)
 

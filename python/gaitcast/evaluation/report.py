@@ -8,7 +8,6 @@ first. The paired test is Wilcoxon signed-rank over subjects against the referen
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
