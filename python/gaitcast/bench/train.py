@@ -86,12 +86,13 @@ def run(args) -> int:
 
     sp, sf = stepper(plain), stepper(fast)
     sp(), sf()  # warm-up (allocator, kernels)
-    tp, tf = [], []
-    for _ in range(args.steps):  # interleaved: load from other processes hits both alike
+    tp, tf, mms = [], [], []
+    for _ in range(args.steps):  # interleaved: load from other processes hits all three alike
         t0 = time.perf_counter(); sp(); tp.append(time.perf_counter() - t0)
         t0 = time.perf_counter(); sf(); tf.append(time.perf_counter() - t0)
+        mms.append(matmul_flops(reps=5))
     fast_sps, plain_sps = B / _median(tf), B / _median(tp)
-    mm = matmul_flops()
+    mm = _median(mms)
     fl = proposed_flops(C, L)
     figures = {
         "batch": B, "channels": C, "length": L, "threads": torch.get_num_threads(), "steps": args.steps,
