@@ -5,7 +5,8 @@
 window: per channel the log mean of `SEGMENTS` consecutive segments (the envelope's shape over the
 window) and the waveform length. Normalisation statistics (per-channel EMG z-score, feature mean and
 std) come from the training recordings only. The ridge strength is chosen on a validation part cut
-from the end of each training recording (the early-stopping analogue). With calibration recordings,
+from the end of each training recording (the early-stopping analogue; a fixed strength when the
+training parts are too short to hold out MIN_VAL_WINDOWS windows). With calibration recordings,
 the weights are "fine-tuned" towards the target: refit on the calibration windows with a penalty
 pulling them towards the training weights, its strength chosen on the calibration part's last fifth.
 """
@@ -25,6 +26,7 @@ ALPHAS = (0.1, 1.0, 10.0, 100.0, 1000.0)
 VAL_FRACTION = 0.2
 MIN_VAL_WINDOWS = 10
 CALIB_ALPHA_DEFAULT = 100.0
+TRAIN_ALPHA_DEFAULT = 10.0
 
 
 def spec_of(config: dict) -> WindowSpec:
@@ -132,11 +134,14 @@ def fit_ridge(task):
     add1 = lambda F: np.hstack([(F - f_mean) / f_std, np.ones((F.shape[0], 1))])  # noqa: E731
     Xt, Xv = add1(Ft), add1(Fv)
     if len(yv) < MIN_VAL_WINDOWS:
-        raise DataError(f"only {len(yv)} validation windows in the training data; the training "
-                        "recordings are too short for a validation part")
-    errs = [np.sqrt(np.mean((Xv @ _ridge(Xt, yt, a) - yv) ** 2)) for a in ALPHAS]
-    alpha = ALPHAS[int(np.argmin(errs))]
-    w = _ridge(np.vstack([Xt, Xv]), np.concatenate([yt, yv]), alpha)
+        # Training parts too short to hold some out (e.g. within-subject folds of a short
+        # recording): a fixed, moderate strength instead of a choice made on a handful of windows.
+        alpha = TRAIN_ALPHA_DEFAULT
+        task.log(f"ridge: only {len(yv)} validation windows; fixed alpha {alpha}")
+    else:
+        errs = [np.sqrt(np.mean((Xv @ _ridge(Xt, yt, a) - yv) ** 2)) for a in ALPHAS]
+        alpha = ALPHAS[int(np.argmin(errs))]
+    w = _ridge(np.vstack([Xt, Xv]) if len(yv) else Xt, np.concatenate([yt, yv]) if len(yv) else yt, alpha)
     alpha_c = None
     calib = _windows_of(task.calib, spec, prep, L, task.log) if task.calib else None
     if task.calib and calib is None:
