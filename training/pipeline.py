@@ -214,3 +214,24 @@ def build_windowset(items: list[Prepared], spec, fs: float, subjects: list[str],
     return WindowSet(views, cat["rec"].astype(np.int64), cat["start"].astype(np.int64),
                      cat["subject"].astype(np.int64), cat["pattern"], cat["mu"], cat["sigma"], cat["angle"],
                      cat["ps"], cat["pe"], C, L, keys)
+
+
+def dataset_windowset(ds, cfg: dict, which: str = "all", val_fraction: float = 0.0, cap: int = 0,
+                      threshold: str = "mean", bins: int = 100):
+    """Every recording of `ds` prepared and normalised with its own subject's statistics, as one
+    WindowSet, plus the (subjects, bins, C) mask tensor in `ds.subjects()` order. For benchmarks and
+    tests that need real windows without the train/calibration split of `run.train_pipeline`."""
+    import torch
+
+    from gaitcast.training.run import _spec
+
+    fs = ds[0].emg_fs
+    design = chain_design(cfg, fs)
+    items = [prepare(r, design) for r in ds]
+    stats = subject_stats(items, fs)
+    masks = subject_masks(items, fs, threshold, bins)
+    for it, r in zip(items, ds):
+        normalise(it, r, *stats[r.subject], design)
+    subjects = ds.subjects()
+    ws = build_windowset(items, _spec(cfg), fs, subjects, which, val_fraction, cap)
+    return ws, torch.from_numpy(np.stack([masks[s] for s in subjects]).astype(np.float32))

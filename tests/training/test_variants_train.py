@@ -7,7 +7,6 @@ import gaitcast  # noqa: E402,F401
 from gaitcast.training import pipeline as P  # noqa: E402
 from gaitcast.training.loop import StepSpec, fit  # noqa: E402
 from gaitcast.training.models import build_model  # noqa: E402
-from gaitcast.training.run import _spec  # noqa: E402
 from gaitcast.training.steps import Batcher, epoch_batches, main_loss  # noqa: E402
 
 VARIANTS = ["none", "A", "B", "C", "A,B", "A,C", "B,C", "A,B,C"]
@@ -18,15 +17,7 @@ BASELINES = ["stcnn", "lstm", "tcn", "transformer", "timesnet", "adabn"]
 def windows(tiny_dataset, tiny_config):
     cfg = tiny_config(data={"max_windows": 16})
     ds = tiny_dataset.select(subjects=["S01", "S02"])
-    fs = ds[0].emg_fs
-    design = P.chain_design(cfg, fs)
-    items = [P.prepare(r, design) for r in ds]
-    stats = P.subject_stats(items, fs)
-    masks = P.subject_masks(items, fs, "mean", 100)
-    for it, r in zip(items, ds):
-        P.normalise(it, r, *stats[r.subject], design)
-    ws = P.build_windowset(items, _spec(cfg), fs, ds.subjects(), "all", 0.0, 16)
-    masks_t = torch.from_numpy(np.stack([masks[s] for s in ds.subjects()]).astype(np.float32))
+    ws, masks_t = P.dataset_windowset(ds, cfg, "all", 0.0, 16)
     return ws, masks_t
 
 

@@ -127,7 +127,6 @@ def _pipeline(model, stepper, B, C, L, steps, _):
     from gaitcast.data.synth import DEFAULT_CHANNELS, generate
     from gaitcast.training import pipeline as P
     from gaitcast.training.config import load_config
-    from gaitcast.training.run import _spec
     from gaitcast.training.steps import Batcher, epoch_batches
 
     chans = tuple(DEFAULT_CHANNELS)[:C] if C <= len(DEFAULT_CHANNELS) else None
@@ -138,16 +137,7 @@ def _pipeline(model, stepper, B, C, L, steps, _):
         warnings.simplefilter("ignore")
         ds = generate(subjects=2, speeds=(3.0,), trials=1, duration_s=30 + B * 0.05 * (steps + 2) / 2,
                       channels=chans, seed=1)
-    fs = ds[0].emg_fs
-    design = P.chain_design(cfg, fs)
-    items = [P.prepare(r, design) for r in ds]
-    stats = P.subject_stats(items, fs)
-    masks = P.subject_masks(items, fs, "mean", 100)
-    for it, r in zip(items, ds):
-        P.normalise(it, r, *stats[r.subject], design)
-    subjects = ds.subjects()
-    ws = P.build_windowset(items, _spec(cfg), fs, subjects)
-    masks_t = torch.from_numpy(np.stack([masks[s] for s in subjects]).astype(np.float32))
+    ws, masks_t = P.dataset_windowset(ds, cfg)
     batcher = Batcher(ws, masks_t, True, None, use_filter=True, predict_mask=True, perturb=0.05)
     rng = np.random.default_rng(0)
     idx_all = epoch_batches(len(ws), B, rng)
