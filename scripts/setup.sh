@@ -10,6 +10,7 @@ VENV=${VENV:-.venv}
 need=()
 command -v g++ >/dev/null || need+=(g++)
 command -v ninja >/dev/null || need+=(ninja-build)
+command -v cmake >/dev/null || need+=(cmake)
 command -v socat >/dev/null || need+=(socat)
 [ -f /usr/include/eigen3/Eigen/Core ] || need+=(libeigen3-dev)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
@@ -26,7 +27,6 @@ if [ ${#need[@]} -gt 0 ]; then
     exit 1
   fi
 fi
-command -v cmake >/dev/null || { echo "gaitcast setup: cmake missing: pip install cmake (or apt-get install cmake)" >&2; exit 1; }
 
 # --- ONNX Runtime headers (the library itself comes from the onnxruntime wheel at run time)
 bash scripts/fetch-ort-headers.sh .deps/onnxruntime
