@@ -75,17 +75,17 @@ class Faults:
         return out
 
 
-def parse_silence(text: str) -> tuple[float, float]:
+def _parse_pair(text: str, option: str, form: str, example: str) -> tuple[float, float]:
     try:
-        start, dur = (float(x) for x in text.split(":"))
+        a, b = (float(x) for x in text.split(":"))
     except ValueError:
-        raise FaultError(f"--silence {text!r}: write START_S:DURATION_S, e.g. 2.0:0.3") from None
-    return start, dur
+        raise FaultError(f"{option} {text!r}: write {form}, e.g. {example}") from None
+    return a, b
+
+
+def parse_silence(text: str) -> tuple[float, float]:
+    return _parse_pair(text, "--silence", "START_S:DURATION_S", "2.0:0.3")
 
 
 def parse_temp_rise(text: str) -> tuple[float, float]:
-    try:
-        at, delta = (float(x) for x in text.split(":"))
-    except ValueError:
-        raise FaultError(f"--temp-rise {text!r}: write AT_S:DEGREES, e.g. 1.0:70") from None
-    return at, delta
+    return _parse_pair(text, "--temp-rise", "AT_S:DEGREES", "1.0:70")
