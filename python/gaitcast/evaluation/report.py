@@ -268,10 +268,7 @@ def fig_curves(v: View, store, k: int, path: Path) -> str | None:
     ax.set_ylabel("knee angle (deg, flexion +)")
     ax.set_title(f"subject {subject}, k = {k}: true and predicted angle {v.results.get('horizon_ms', 50):g} ms ahead")
     ax.legend(fontsize=8, ncol=3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return _save(plt, fig, path)
 
 
 def _unit_predictions(store, cell, subject):
@@ -286,6 +283,13 @@ def _unit_predictions(store, cell, subject):
             continue
     return None
 
+
+
+def _save(plt, fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
 
 def fig_subject_bars(v: View, k: int, path: Path) -> str | None:
     rows = v.main_rows(k)
@@ -302,10 +306,7 @@ def fig_subject_bars(v: View, k: int, path: Path) -> str | None:
     ax.set_ylabel("RMSE (deg)")
     ax.set_title(f"per-subject RMSE, k = {k}")
     ax.legend(fontsize=7, ncol=4)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return _save(plt, fig, path)
 
 
 def fig_ablation(v: View, path: Path) -> str | None:
@@ -323,10 +324,7 @@ def fig_ablation(v: View, path: Path) -> str | None:
     ax.set_ylabel("RMSE (deg), mean over subjects")
     ax.set_xticks(v.ks)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return _save(plt, fig, path)
 
 
 # ---------------------------------------------------------------- the document
