@@ -50,7 +50,7 @@ def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, h
                  mean, std, model_onnx: bytes, decoupled: bool, activation_filter: bool,
                  timing_onnx: bytes | None = None, mask=None, safety: dict | None = None,
                  quality: dict | None = None, provenance: dict | None = None,
-                 overwrite: bool = False, quantization: str | None = None) -> Path:
+                 overwrite: bool = False, quantization: dict | None = None) -> Path:
     """Write a bundle folder atomically (a temporary folder renamed into place: never half-written)."""
     out = Path(out)
     channels = [str(c) for c in channels]
@@ -153,40 +153,89 @@ class PhaseFromCircle:
 
 def onnx_friendly(module):
     """A copy of `module` in which every Table I encoder (gaitcast.training.models.encoder.Encoder)
-    is re-expressed with Conv/MaxPool/BatchNormalization, the ops ONNX Runtime runs fastest and the
-    TorchScript exporter can trace (the training side's polyphase ConvPool uses unfold, which it
-    cannot). Same parameters, same arithmetic; export_models checks ONNX against the original."""
+    is re-expressed with ops the TorchScript exporter can trace (the training side's polyphase
+    ConvPool uses unfold, which it cannot) and ONNX Runtime runs fast at batch 1: see
+    `_PhaseWindowEncoder`. Same parameters; export_models checks ONNX against the original."""
     import copy
 
-    import torch
-    import torch.nn.functional as F
-
     try:
-        from gaitcast.training.models.encoder import Encoder, SLOPE
+        from gaitcast.training.models.encoder import Encoder
     except ImportError:  # no training side: nothing to re-express
         return module
-
-    class _ConvEncoder(torch.nn.Module):
-        def __init__(self, enc):
-            super().__init__()
-            self.enc = enc
-
-        def forward(self, x):  # (B, C, L) -> (B, C*T2*16), flattened (channel, time, filter)
-            e = self.enc
-            B, C, L = x.shape
-            h = (torch.matmul(e.spatial.weight, x) + e.spatial.bias[:, None]).reshape(B * C, 1, L)
-            for block, bn in ((e.block1, e.bn1), (e.block2, e.bn2)):
-                h = F.max_pool1d(F.conv1d(h, block.weight, block.bias), block.pool, block.pool)
-                h = F.batch_norm(F.leaky_relu(h, SLOPE), bn.running_mean, bn.running_var, bn.weight, bn.bias,
-                                 False, 0.0, bn.eps)
-            return h.permute(0, 2, 1).reshape(B, -1)
 
     module = copy.deepcopy(module).eval()
     for name, child in list(module.named_modules()):
         if isinstance(child, Encoder):
             parent = module.get_submodule(name.rpartition(".")[0]) if "." in name else module
-            setattr(parent, name.rpartition(".")[2], _ConvEncoder(child))
+            setattr(parent, name.rpartition(".")[2], _phase_window_encoder(child))
     return module
+
+
+def _phase_window_encoder(enc):
+    """The encoder as Slice/Concat + MatMul + ReduceMax + LeakyRelu, channels-last.
+
+    Each conv (kernel K) + max-pool (P/P) pair is one MatMul: pooled output j needs the P + K - 1
+    samples from P*j, i.e. R = ceil((P+K-1)/P) consecutive rows of the input viewed as (T/P, P*F_in);
+    the weight has one column block per pool phase r (the kernel shifted by r) and a last row holding
+    the bias (the window gets a ones column), and ReduceMax over the phases is the pool. LeakyReLU is
+    monotonic, so it commutes with the max. BN1 is affine per filter and block 2 is linear, so it is
+    folded into block 2's weights (float64, then float32); BN2 is a Mul/Add by full-size (T2, 16)
+    constants. Measured against Conv -> MaxPool -> LeakyRelu -> BatchNormalization with ONNX Runtime
+    1.32, one thread, 8 x 1200: 253 us instead of 314 us per encoder (docs/bundle.md, "Speed");
+    the elementwise ops are arranged so no broadcast has a 16-wide inner span (ORT's slow path)."""
+    import torch
+    import torch.nn.functional as F
+
+    from gaitcast.training.models.encoder import SLOPE
+
+    class _PhaseWindowEncoder(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.enc, self.meta = enc, []
+            bn1 = enc.bn1
+            a1 = (bn1.weight / torch.sqrt(bn1.running_var + bn1.eps)).detach().double()
+            c1 = bn1.bias.detach().double() - bn1.running_mean.detach().double() * a1
+            t = enc.length
+            for i, block in enumerate((enc.block1, enc.block2)):
+                W = block.weight.detach().double()  # (O, I, K), nn.Conv1d layout
+                O, I, K = W.shape
+                P = block.pool
+                R = -(-(P + K - 1) // P)
+                J = (t - K + 1) // P
+                Wp = torch.zeros(R * P, I, P, O, dtype=torch.float64)  # rows (tap, in), cols (phase, out)
+                for r in range(P):
+                    Wp[r:r + K, :, r, :] = W.permute(2, 1, 0)
+                b = block.bias.detach().double()[None].repeat(P, 1)
+                if i == 1:
+                    b = b + torch.einsum("miro,i->ro", Wp, c1)
+                    Wp = Wp * a1[None, :, None, None]
+                self.register_buffer(f"w{i}", torch.cat([Wp.reshape(R * P * I, P * O), b.reshape(1, -1)]).float())
+                self.register_buffer(f"ones{i}", torch.ones(enc.channels, J, 1))
+                self.meta.append((P, R, O, J))
+                t = J
+            bn2 = enc.bn2
+            a2 = (bn2.weight / torch.sqrt(bn2.running_var + bn2.eps)).detach()
+            self.register_buffer("a2", a2[None].repeat(t, 1).float().contiguous())
+            self.register_buffer("c2", (bn2.bias.detach() - bn2.running_mean * a2)[None].repeat(t, 1).float().contiguous())
+
+        def forward(self, x):  # (B, C, L) -> (B, C*T2*16), flattened (channel, time, filter)
+            e = self.enc
+            B, C, L = x.shape
+            h = (torch.matmul(e.spatial.weight, x) + e.spatial.bias[:, None]).reshape(B * C, L, 1)
+            for i, (P, R, O, J) in enumerate(self.meta):
+                N, T, Fi = h.shape
+                rows = (J + R - 1) * P
+                if rows != T:
+                    h = F.pad(h, (0, 0, 0, rows - T)) if rows > T else h[:, :rows]
+                g = h.reshape(N, J + R - 1, P * Fi)
+                ones = getattr(self, f"ones{i}")
+                ones = ones if B == 1 else ones.repeat(B, 1, 1)  # batch 1 (the bundle): a constant
+                win = torch.cat([g[:, r:r + J] for r in range(R)] + [ones], dim=2)
+                z = torch.matmul(win, getattr(self, f"w{i}")).reshape(N, J, P, O).amax(dim=2)
+                h = F.leaky_relu(z, SLOPE)
+            return (h * self.a2 + self.c2).reshape(B, -1)
+
+    return _PhaseWindowEncoder()
 
 
 def export_onnx(module, channels: int, length: int, output_names) -> bytes:
@@ -250,39 +299,25 @@ def _random_windows(n: int, channels: int, length: int, seed: int = 0) -> np.nda
     return (np.abs(rng.standard_normal((n, channels, length))) - 0.8).astype(np.float32)
 
 
-def quantize_int8(onnx_bytes: bytes) -> bytes:
-    """Dynamic int8 quantisation of the MatMul/Gemm weights (per output channel; activations are
-    quantised per hop at run time). The Table I heads' first layers hold ~97 % of the weights and the
-    hop is memory-bound on them, so this is where the latency goes (docs/bundle.md, "int8")."""
-    import logging
-
-    import onnx
-    from onnxruntime.quantization import QuantType, quantize_dynamic
-
-    with tempfile.TemporaryDirectory() as d:
-        src, dst = Path(d) / "fp32.onnx", Path(d) / "int8.onnx"
-        src.write_bytes(onnx_bytes)
-        level = logging.getLogger().level
-        logging.getLogger().setLevel(logging.ERROR)  # its "consider pre-processing" notice
-        try:
-            quantize_dynamic(str(src), str(dst), weight_type=QuantType.QInt8, per_channel=True,
-                             op_types_to_quantize=["MatMul", "Gemm"])
-        finally:
-            logging.getLogger().setLevel(level)
-        data = dst.read_bytes()
-    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
-    return data
-
-
 def export_models(out, *, model, channels, fs: float, window_length: int, stride: int, horizon: int,
                   design, mean, std, decoupled: bool, activation_filter: bool, timing=None, mask=None,
                   real_windows=None, safety=None, quality=None, provenance=None, overwrite=False,
-                  n_random: int = 8, int8: bool = False) -> dict:
+                  n_random: int = 8, int8: bool = False, quantize: str = "none", accuracy_recording=None) -> dict:
     """Trace `timing` ((1, C, L) -> phase (1, 2)) and `model` ((1, C, L) -> pattern, amplitude | angle)
     to ONNX, check ONNX Runtime against torch on random windows and on `real_windows` (N, C, L)
     (already mask-filtered windows are not needed: the model is checked on whatever it is given),
     and write the bundle. Returns the parity figures; raises BundleError when ONNX and torch differ
-    by more than PARITY_TOL."""
+    by more than PARITY_TOL.
+
+    quantize: 'none', 'int8' or 'w8' (gaitcast.quantize; `int8=True` is 'int8'). The float32 export
+    is gated first; the quantised one is an approximation of it, so its deviation from torch is
+    measured and recorded, not gated, and with `accuracy_recording` (a Recording with the true angle
+    at the bundle's channels and rate) so is its accuracy cost against float32 (RMSE, C++ runtime)."""
+    from gaitcast.quantize import SCHEMES, accuracy_cost, check_kind, quantize as quantize_bytes
+
+    qkind = check_kind("int8" if int8 and quantize == "none" else quantize)
+    if int8 and qkind != "int8":
+        raise ConfigError(f"int8=True and quantize={quantize!r} ask for two schemes; pass one")
     C, L = len(channels), int(window_length)
     names = ("pattern", "amplitude") if decoupled else ("angle",)
     model_bytes = export_onnx(model, C, L, names)
@@ -299,23 +334,37 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
     if bad:
         raise BundleError(f"ONNX Runtime and torch disagree beyond {PARITY_TOL:g}: {bad}; the export is not written")
     quant = None
-    if int8:
-        # The float32 export passed the gate above; the int8 one is an approximation of it, so its
-        # deviation from torch is measured and recorded, not gated.
-        model_bytes = quantize_int8(model_bytes)
-        timing_bytes = quantize_int8(timing_bytes) if timing_bytes is not None else None
-        quant = {"scheme": "int8 dynamic: MatMul/Gemm weights per output channel, activations per hop"}
-        for kind, w in checks.items():
-            quant[f"model_{kind}_max_abs_vs_torch"] = onnx_vs_torch(model, model_bytes, w)
-            if timing_bytes is not None:
-                quant[f"timing_{kind}_max_abs_vs_torch"] = onnx_vs_torch(timing, timing_bytes, w)
-        parity["int8"] = quant
-    write_bundle(out, channels=channels, fs=fs, window_length=L, stride=stride, horizon=horizon, design=design,
-                 mean=mean, std=std, model_onnx=model_bytes, timing_onnx=timing_bytes, mask=mask,
-                 decoupled=decoupled, activation_filter=activation_filter, safety=safety, quality=quality,
-                 provenance={**(provenance or {}), "parity": parity}, overwrite=overwrite,
-                 quantization=quant["scheme"] if quant else None)
+
+    def write(dst, mb, tb, q, over):
+        write_bundle(dst, channels=channels, fs=fs, window_length=L, stride=stride, horizon=horizon, design=design,
+                     mean=mean, std=std, model_onnx=mb, timing_onnx=tb, mask=mask, decoupled=decoupled,
+                     activation_filter=activation_filter, safety=safety, quality=quality,
+                     provenance={**(provenance or {}), "parity": parity}, overwrite=over, quantization=q)
+
+    if qkind != "none":
+        q_model = quantize_bytes(model_bytes, qkind)
+        q_timing = quantize_bytes(timing_bytes, qkind) if timing_bytes is not None else None
+        quant = {"kind": qkind, "scheme": SCHEMES[qkind]}
+        for name, w in checks.items():
+            quant[f"model_{name}_max_abs_vs_torch"] = onnx_vs_torch(model, q_model, w)
+            if q_timing is not None:
+                quant[f"timing_{name}_max_abs_vs_torch"] = onnx_vs_torch(timing, q_timing, w)
+        if accuracy_recording is not None:
+            with tempfile.TemporaryDirectory() as d:
+                write(Path(d) / "fp32", model_bytes, timing_bytes, None, False)
+                write(Path(d) / "q", q_model, q_timing, dict(quant), False)
+                quant["accuracy"] = accuracy_cost(Path(d) / "fp32", Path(d) / "q", accuracy_recording)
+        parity[qkind] = quant
+        model_bytes, timing_bytes = q_model, q_timing
+    write(out, model_bytes, timing_bytes, quant, overwrite)
     return parity
+
+
+def quantize_int8(onnx_bytes: bytes) -> bytes:
+    """Kept for callers of the first API: gaitcast.quantize.quantize_int8."""
+    from gaitcast.quantize import quantize_int8 as q
+
+    return q(onnx_bytes)
 
 
 def real_windows(raw: np.ndarray, fs: float, design, mean, std, length: int, n: int = 8) -> np.ndarray:
@@ -358,7 +407,8 @@ def _angle_export(net):
     return _AngleExport(net).eval()
 
 
-def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw=None, int8: bool = False) -> dict:
+def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw=None, int8: bool = False,
+               quantize: str = "none", accuracy_recording=None) -> dict:
     """Export a run folder written by gaitcast.training (`load_run`) to a bundle; see export_models.
     data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check."""
     try:
@@ -384,4 +434,5 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
                          decoupled=decoupled, activation_filter=use_filter,
                          mask=r.mask_for(r.target) if use_filter else None, real_windows=real, safety=safety,
                          quality=quality, provenance=json.loads(json.dumps(prov, default=str)),
-                         overwrite=overwrite, int8=int8)
+                         overwrite=overwrite, int8=int8, quantize=quantize,
+                         accuracy_recording=accuracy_recording)

@@ -75,21 +75,69 @@ def test_export_run_then_predict_with_every_engine(run_and_data, capsys):
     assert "pass --force" in capsys.readouterr().err
 
 
-def test_export_int8_bundle_runs_and_records_its_deviation(run_and_data):
+def test_export_int8_bundle_runs_and_records_its_deviation(run_and_data, capsys):
     run, ds, root = run_and_data
+    import json
+
+    from gaitcast.data.loaders import load_dataset
     from gaitcast.export import export_run
     from gaitcast.predict import runtime_predict
 
     parity = export_run(run, root / "int8", int8=True)
     assert parity["int8"]["scheme"].startswith("int8") and parity["int8"]["model_random_max_abs_vs_torch"] > 0
-    import json
-
     man = json.loads((root / "int8" / "manifest.json").read_text())
-    assert man["quantization"].startswith("int8")
-    from gaitcast.data.loaders import load_dataset
-
+    assert man["quantization"]["kind"] == "int8" and man["quantization"]["scheme"].startswith("int8")
     raw = load_dataset(ds).recordings[0].emg
     assert len(runtime_predict(root / "int8", raw)["angle_deg"]) > 100
+    # the old flag still works, says what it is, and refuses a contradiction
+    assert main(["export", "--run", str(run), "--out", str(root / "int8cli"), "--int8"]) == 0
+    assert "--quantize int8" in capsys.readouterr().err
+    assert json.loads((root / "int8cli" / "manifest.json").read_text())["quantization"]["kind"] == "int8"
+    assert main(["export", "--run", str(run), "--out", str(root / "x"), "--int8", "--quantize", "w8"]) == 2
+    assert "two schemes" in capsys.readouterr().err
+
+
+# Documented in docs/bundle.md ("Quantised bundles"): a w8 bundle's raw angle stays within this of
+# the float32 bundle's at every prediction of the test recording (random-weight test network).
+W8_ANGLE_TOL_DEG = 0.5
+
+
+def test_export_w8_bundle_cpp_matches_onnxruntime_and_stays_near_float32(run_and_data, capsys):
+    run, ds, root = run_and_data
+    import json
+
+    import onnx
+
+    from gaitcast.data.loaders import load_dataset
+    from gaitcast.predict import offline_predict, onnx_functions, runtime_predict
+
+    b = root / "w8"
+    assert main(["export", "--run", str(run), "--out", str(b), "--data", str(ds), "--quantize", "w8"]) == 0
+    assert "dRMSE" in capsys.readouterr().out
+    man = json.loads((b / "manifest.json").read_text())
+    q = man["quantization"]
+    assert q["kind"] == "w8" and "MatMulNBits" in q["scheme"]
+    acc = q["accuracy"]
+    assert acc["predictions"] > 100 and np.isfinite(acc["delta_rmse_deg"])
+    assert acc["angle_dev_vs_fp32_max_deg"] <= W8_ANGLE_TOL_DEG
+    for name in ("model.onnx", "timing.onnx"):
+        ops = [n.op_type for n in onnx.load(str(b / name)).graph.node]
+        assert "MatMulNBits" in ops, name  # the heads' first layers
+        assert ops.count("Gemm") >= 1  # small layers stay float32
+    raw = load_dataset(ds).recordings[0].emg
+    cpp = runtime_predict(b, raw, block_sizes="random")
+    py = offline_predict(man, raw, *onnx_functions(b))
+    np.testing.assert_array_equal(cpp["sample_index"], py["sample_index"])
+    assert np.max(np.abs(cpp["raw_angle_deg"] - py["raw_angle_deg"])) <= 1e-3
+
+
+def test_export_refuses_an_unknown_quantisation(run_and_data):
+    run, _, root = run_and_data
+    from gaitcast.errors import ConfigError
+    from gaitcast.export import export_run
+
+    with pytest.raises(ConfigError, match="unknown quantisation 'w4'"):
+        export_run(run, root / "w4", quantize="w4")
 
 
 def test_export_of_a_non_run_folder_is_a_clear_error(tmp_path, capsys):

@@ -1,6 +1,8 @@
 """`gaitcast export --run RUN --out BUNDLE`: a trained run -> timing.onnx + model.onnx + manifest.json."""
 from __future__ import annotations
 
+import sys
+
 
 def register(sub) -> None:
     p = sub.add_parser("export", help="export a trained run to a runtime bundle (ONNX + manifest)",
@@ -9,32 +11,70 @@ def register(sub) -> None:
     p.add_argument("--run", required=True, help="a run folder written by gaitcast train")
     p.add_argument("--out", required=True, help="bundle folder to write")
     p.add_argument("--force", action="store_true", help="replace an existing bundle")
-    p.add_argument("--data", help="a recording at the run's rate: real windows for the ONNX-vs-torch check")
+    p.add_argument("--data", help="a dataset at the run's rate: real windows for the ONNX-vs-torch check and, "
+                                  "with --quantize, the recording whose true angle measures the accuracy cost")
+    p.add_argument("--recording", help="SUBJECT/TRIAL in --data for those checks (default: the first recording of "
+                                       "the run's target subject, else the first)")
     p.add_argument("--min-angle", type=float, help="joint limit, deg (default -5)")
     p.add_argument("--max-angle", type=float, help="joint limit, deg (default 120)")
     p.add_argument("--max-rate", type=float, help="rate limit, deg/s (default 800; 0 = off)")
     p.add_argument("--saturation", type=float, help="raw |value| at or above which a sample is saturated (default: off)")
-    p.add_argument("--int8", action="store_true",
-                   help="quantise the models' weights to int8 (faster hop; its deviation from torch is recorded)")
+    p.add_argument("--quantize", choices=("none", "int8", "w8"), default=None,
+                   help="none (float32, default); w8: the large fully connected weights as 8-bit blocks "
+                        "(MatMulNBits), the rest float32; int8: dynamic int8 of every MatMul/Gemm. Its deviation "
+                        "from torch (and with --data its RMSE cost) is recorded in manifest.json")
+    p.add_argument("--int8", action="store_true", help="same as --quantize int8 (kept for old scripts)")
     p.set_defaults(func=run)
 
 
+def _recording(ds, key, target):
+    from gaitcast.cli.cmd_predict import _pick
+
+    if key is None and target is not None:
+        for r in ds.recordings:
+            if r.subject == target:
+                return r
+    return _pick(ds, key)
+
+
 def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from gaitcast.errors import ConfigError
     from gaitcast.export import export_run
 
+    kind = args.quantize or "none"
+    if args.int8:
+        if kind not in ("none", "int8"):
+            raise ConfigError(f"--int8 and --quantize {kind} ask for two schemes; pass only --quantize {kind}")
+        if args.quantize is None:
+            print("gaitcast export: --int8 is --quantize int8 (see --quantize w8: same speed, smaller error)",
+                  file=sys.stderr)
+        kind = "int8"
     safety = {k: v for k, v in (("min_angle_deg", args.min_angle), ("max_angle_deg", args.max_angle),
                                 ("max_rate_deg_s", args.max_rate)) if v is not None}
     quality = {"saturation_abs": args.saturation} if args.saturation is not None else None
-    raw = None
+    raw = rec = None
     if args.data:
         from gaitcast.data.loaders import load_dataset
 
-        ds = load_dataset(args.data)
-        raw = ds.recordings[0].emg
+        target = json.loads((Path(args.run) / "run.json").read_text()).get("target") \
+            if (Path(args.run) / "run.json").is_file() else None
+        rec = _recording(load_dataset(args.data), args.recording, target)
+        raw = rec.emg
+    elif args.recording:
+        raise ConfigError("--recording needs --data")
     parity = export_run(args.run, args.out, safety=safety, quality=quality, overwrite=args.force, data_raw=raw,
-                        int8=args.int8)
+                        quantize=kind, accuracy_recording=rec if kind != "none" else None)
     print(f"gaitcast export: wrote {args.out} (ONNX Runtime vs torch: "
           + ", ".join(f"{k} {v:.2e}" for k, v in parity.items() if not isinstance(v, dict)) + ")")
-    if "int8" in parity:
-        print("  int8: " + ", ".join(f"{k} {v:.2e}" for k, v in parity["int8"].items() if not isinstance(v, str)))
+    if kind != "none":
+        q = parity[kind]
+        print(f"  {kind}: " + ", ".join(f"{k} {v:.2e}" for k, v in q.items() if isinstance(v, float)))
+        if "accuracy" in q:
+            a = q["accuracy"]
+            print(f"  accuracy on {a['test']} ({a['predictions']} predictions): RMSE float32 {a['rmse_fp32_deg']:.3f} deg, "
+                  f"{kind} {a['rmse_quantized_deg']:.3f} deg, dRMSE {a['delta_rmse_deg']:+.4f} deg, "
+                  f"max |{kind} - float32| {a['angle_dev_vs_fp32_max_deg']:.4f} deg")
     return 0

@@ -1,0 +1,186 @@
+"""Quantised bundles (`gaitcast export --quantize int8|w8`, docs/bundle.md "Quantised bundles").
+
+The hop is bound by reading the fully connected heads' weights (three 6016 -> 500 layers, 36 MB of
+float32 for 8 x 1200); storing them in 8 bits reads a quarter of the bytes.
+
+- `w8`: weight-only 8-bit, block-wise: each Gemm/MatMul with a large constant weight becomes ONNX
+  Runtime's `com.microsoft.MatMulNBits` (bits 8, blocks of 128 along K, one float scale per block,
+  symmetric, zero point 128) with accuracy_level 4: the activation row is quantised to int8 per block
+  at run time and the products run on int8 dot-product instructions (VNNI). Level 1 (float32
+  compute) dequantises the whole weight every run: measured 10x slower with ORT 1.32, so not used.
+  Everything else (encoders, small layers, phase arithmetic) stays float32.
+- `int8`: onnxruntime.quantization.quantize_dynamic: MatMul/Gemm weights int8 per output channel,
+  activations quantised per tensor per hop (DynamicQuantizeLinear + MatMulInteger).
+"""
+from __future__ import annotations
+
+import logging
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from gaitcast.errors import ConfigError
+
+KINDS = ("none", "int8", "w8")
+W8_BLOCK = 128
+W8_ACCURACY_LEVEL = 4
+W8_MIN_ELEMENTS = 65536  # smaller weights stay float32: reading them costs nothing next to the heads
+
+SCHEMES = {
+    "int8": "int8 dynamic: MatMul/Gemm weights int8 per output channel, activations int8 per tensor per hop",
+    "w8": (f"w8: MatMul/Gemm weights with >= {W8_MIN_ELEMENTS} elements as com.microsoft.MatMulNBits, "
+           f"8 bits, blocks of {W8_BLOCK} along K, symmetric (zero point 128), float32 scale per block, "
+           f"accuracy_level {W8_ACCURACY_LEVEL} (activations int8 per block at run time); rest float32"),
+}
+
+
+def check_kind(kind: str) -> str:
+    if kind not in KINDS:
+        raise ConfigError(f"unknown quantisation {kind!r}; choose one of {', '.join(KINDS)}")
+    return kind
+
+
+def quantize(onnx_bytes: bytes, kind: str) -> bytes:
+    """The model quantised by scheme `kind` ('int8' or 'w8'; 'none' returns it unchanged)."""
+    check_kind(kind)
+    if kind == "none":
+        return onnx_bytes
+    return quantize_int8(onnx_bytes) if kind == "int8" else quantize_w8(onnx_bytes)
+
+
+def quantize_int8(onnx_bytes: bytes) -> bytes:
+    """Dynamic int8 quantisation of the MatMul/Gemm weights (per output channel; activations are
+    quantised per hop at run time)."""
+    import onnx
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    with tempfile.TemporaryDirectory() as d:
+        src, dst = Path(d) / "fp32.onnx", Path(d) / "int8.onnx"
+        src.write_bytes(onnx_bytes)
+        level = logging.getLogger().level
+        logging.getLogger().setLevel(logging.ERROR)  # its "consider pre-processing" notice
+        try:
+            quantize_dynamic(str(src), str(dst), weight_type=QuantType.QInt8, per_channel=True,
+                             op_types_to_quantize=["MatMul", "Gemm"])
+        finally:
+            logging.getLogger().setLevel(level)
+        data = dst.read_bytes()
+    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
+    return data
+
+
+def _blockwise_q8(w_nk: np.ndarray, block: int):
+    """(N, K) float -> uint8 (N, K/block, block) around 128 and float32 scales (N, K/block)."""
+    N, K = w_nk.shape
+    kb = -(-K // block)
+    wp = np.zeros((N, kb * block), np.float64)
+    wp[:, :K] = w_nk
+    wb = wp.reshape(N, kb, block)
+    scale = np.abs(wb).max(-1) / 127.0
+    scale[scale == 0] = 1.0
+    q = np.clip(np.rint(wb / scale[..., None]), -128, 127) + 128
+    return q.astype(np.uint8), scale.astype(np.float32)
+
+
+def _weight_nk(node, inits):
+    """(N, K) weight of a Gemm/MatMul whose weight is a constant, or None when the node is not a
+    plain x @ W (+ b) that MatMulNBits expresses."""
+    from onnx import helper, numpy_helper
+
+    if len(node.input) < 2 or node.input[1] not in inits:
+        return None
+    w = numpy_helper.to_array(inits[node.input[1]])
+    if w.ndim != 2 or w.size < W8_MIN_ELEMENTS:
+        return None
+    if node.op_type == "MatMul":
+        return w.T
+    at = {a.name: helper.get_attribute_value(a) for a in node.attribute}
+    if at.get("transA", 0) or at.get("alpha", 1.0) != 1.0 or at.get("beta", 1.0) != 1.0:
+        return None
+    return w if at.get("transB", 0) else w.T
+
+
+def quantize_w8(onnx_bytes: bytes, block: int = W8_BLOCK, accuracy_level: int = W8_ACCURACY_LEVEL) -> bytes:
+    """Every Gemm/MatMul with a large constant weight as MatMulNBits (8 bits, see the module doc)."""
+    import onnx
+    from onnx import helper, numpy_helper
+
+    m = onnx.load_from_string(onnx_bytes)
+    g = m.graph
+    inits = {t.name: t for t in g.initializer}
+    nodes, dropped, done = [], set(), 0
+    for n in g.node:
+        w = _weight_nk(n, inits) if n.op_type in ("Gemm", "MatMul") else None
+        if w is None:
+            nodes.append(n)
+            continue
+        N, K = w.shape
+        q, scale = _blockwise_q8(w.astype(np.float64), block)
+        base = n.input[1]
+        g.initializer.extend([numpy_helper.from_array(q, base + "_w8"),
+                              numpy_helper.from_array(scale, base + "_w8_scales")])
+        ins = [n.input[0], base + "_w8", base + "_w8_scales"]
+        out = n.output[0]
+        bias = n.input[2] if n.op_type == "Gemm" and len(n.input) > 2 and n.input[2] else None
+        if bias is not None and bias in inits and numpy_helper.to_array(inits[bias]).size == N:
+            b = numpy_helper.to_array(inits[bias]).reshape(N).astype(np.float32)
+            g.initializer.append(numpy_helper.from_array(b, base + "_w8_bias"))
+            ins += ["", "", base + "_w8_bias"]  # inputs 3, 4 (zero points, g_idx) absent; 5 = bias
+            bias = None
+        mm_out = out + "_w8_mm" if bias is not None else out
+        nodes.append(helper.make_node("MatMulNBits", ins, [mm_out], domain="com.microsoft", name=(n.name or base) + "_w8",
+                                      K=K, N=N, bits=8, block_size=block, accuracy_level=accuracy_level))
+        if bias is not None:
+            nodes.append(helper.make_node("Add", [mm_out, bias], [out], name=(n.name or base) + "_w8_bias"))
+        dropped.add(n.input[1])
+        if n.op_type == "Gemm" and len(n.input) > 2:
+            dropped.add(n.input[2])
+        done += 1
+    if not done:
+        raise ConfigError(f"no MatMul/Gemm with a constant weight of >= {W8_MIN_ELEMENTS} elements to quantise "
+                          "(w8 targets the fully connected heads); export with --quantize none")
+    del g.node[:]
+    g.node.extend(nodes)
+    still_used = {i for nd in nodes for i in nd.input}
+    still_used |= {o.name for o in g.output}
+    keep = [t for t in g.initializer if t.name not in dropped or t.name in still_used]
+    del g.initializer[:]
+    g.initializer.extend(keep)
+    if not any(o.domain == "com.microsoft" for o in m.opset_import):
+        m.opset_import.append(helper.make_opsetid("com.microsoft", 1))
+    data = m.SerializeToString()
+    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
+    return data
+
+
+def weight_bytes(onnx_path) -> int:
+    """Bytes of the constant tensors (weights) of an ONNX file: what a batch-1 run reads."""
+    import onnx
+
+    m = onnx.load(str(onnx_path))
+    return int(sum(len(t.raw_data) if t.raw_data else onnx.numpy_helper.to_array(t).nbytes for t in m.graph.initializer))
+
+
+def accuracy_cost(fp32_bundle, quant_bundle, rec) -> dict:
+    """RMSE of the float32 and the quantised bundle's raw model angle (C++ runtime, one stride per
+    call) against the recording's true angle `horizon` samples after each window's end."""
+    import json
+
+    from gaitcast.predict import recording_for_bundle, runtime_predict
+
+    man = json.loads((Path(fp32_bundle) / "manifest.json").read_text())
+    raw = recording_for_bundle(rec, man)
+    p32, pq = runtime_predict(fp32_bundle, raw), runtime_predict(quant_bundle, raw)
+    a32, aq = p32["raw_angle_deg"].astype(float), pq["raw_angle_deg"].astype(float)
+    t = (p32["sample_index"] + man["window"]["horizon"]) / float(man["fs_hz"])
+    truth = np.interp(t, np.arange(len(rec.angle)) / rec.angle_fs, rec.angle)
+    ok = (t <= (len(rec.angle) - 1) / rec.angle_fs) & np.isfinite(a32) & np.isfinite(aq)
+    if not ok.any():
+        raise ConfigError(f"recording {rec.subject}/{rec.trial} gives no prediction with a true angle to compare")
+    r32 = float(np.sqrt(np.mean((a32[ok] - truth[ok]) ** 2)))
+    rq = float(np.sqrt(np.mean((aq[ok] - truth[ok]) ** 2)))
+    dev = np.abs(aq[ok] - a32[ok])
+    return {"test": f"{rec.subject}/{rec.trial}", "predictions": int(ok.sum()), "rmse_fp32_deg": r32,
+            "rmse_quantized_deg": rq, "delta_rmse_deg": rq - r32, "angle_dev_vs_fp32_max_deg": float(dev.max()),
+            "angle_dev_vs_fp32_mean_deg": float(dev.mean())}
