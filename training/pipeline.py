@@ -68,12 +68,35 @@ class Prepared:
     windows: object | None = None  # gaitcast.data.windows.Windows
 
 
-def prepare(rec, design, require_cycles: bool = True) -> Prepared:
+def prepare(rec, design, require_cycles: bool = True, angle_only_ok: bool = False) -> Prepared:
+    """`angle_only_ok`: a recording without a complete gait cycle (a short calibration part) gets
+    angle-only labels instead of an error: the angle where it is known, G/mu/sigma/phase NaN."""
     from gaitcast import dsp
     from gaitcast.data.labels import gait_labels
 
-    lab = gait_labels(rec) if require_cycles else None
+    lab = None
+    if require_cycles:
+        try:
+            lab = gait_labels(rec)
+        except DataError:
+            if not angle_only_ok:
+                raise
+            lab = angle_only_labels(rec)
     return Prepared(rec.key, rec.subject, dsp.preprocess(rec.emg, design), lab)
+
+
+def angle_only_labels(rec):
+    """GaitLabels of a recording holding no complete gait cycle: the angle on the EMG timeline, valid
+    where it is finite; pattern, mu, sigma and phase are undefined (NaN) and there are no cycles."""
+    from gaitcast.data.labels import GaitLabels, angle_on_emg_timeline
+
+    angle = angle_on_emg_timeline(rec)
+    nan = np.full(angle.size, np.nan)
+    return GaitLabels(angle, nan, nan.copy(), nan.copy(), nan.copy(), np.isfinite(angle), np.zeros(0, np.int64))
+
+
+def has_cycles(it: Prepared) -> bool:
+    return it.labels is not None and it.labels.n_cycles > 0
 
 
 def subject_stats(items: list[Prepared], fs: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -111,6 +134,8 @@ def subject_masks(items: list[Prepared], fs: float, threshold: str, bins: int) -
 
     parts: dict[str, list] = {}
     for it in items:
+        if not has_cycles(it):  # no complete cycle: nothing to bin (the subject may get no mask)
+            continue
         act = detect_activation(it.rectified, fs, threshold)
         parts.setdefault(it.subject, []).append(cycle_bins(act, it.labels.cycles, bins))
     out = {}
@@ -169,6 +194,17 @@ class WindowSet:
     def __len__(self) -> int:
         return int(self.start.size)
 
+    def subset(self, idx) -> "WindowSet":
+        idx = np.asarray(idx, np.int64)
+        return WindowSet(self.views, self.rec[idx], self.start[idx], self.subject[idx], self.pattern[idx],
+                         self.mu[idx], self.sigma[idx], self.angle[idx], self.phase_start[idx],
+                         self.phase_end[idx], self.channels, self.length, self.keys)
+
+    @property
+    def cycle_labelled(self) -> np.ndarray:
+        """(N,) bool: windows whose G, mu, sigma and phases are defined (inside complete cycles)."""
+        return np.isfinite(self.pattern) & np.isfinite(self.phase_start) & np.isfinite(self.phase_end)
+
     def targets(self, decouple: bool) -> np.ndarray:
         return (np.stack([self.pattern, self.mu, self.sigma], 1) if decouple
                 else self.angle[:, None]).astype(np.float32)
@@ -193,8 +229,12 @@ def build_windowset(items: list[Prepared], spec, fs: float, subjects: list[str],
     cols = {k: [] for k in ("rec", "start", "subject", "pattern", "mu", "sigma", "angle", "ps", "pe")}
     views, keys = [], []
     for r, it in enumerate(items):
-        w = make_windows(it.z, it.labels, fs, spec)
         n = it.z.shape[0]
+        if n < L:  # shorter than one window: contributes none
+            views.append(None)
+            keys.append(it.key)
+            continue
+        w = make_windows(it.z, it.labels, fs, spec)
         keep = np.arange(len(w))
         if which != "all":
             tr, va = split_starts(w.starts, n, L, H, val_fraction)
@@ -235,3 +275,33 @@ def dataset_windowset(ds, cfg: dict, which: str = "all", val_fraction: float = 0
     subjects = ds.subjects()
     ws = build_windowset(items, _spec(cfg), fs, subjects, which, val_fraction, cap)
     return ws, torch.from_numpy(np.stack([masks[s] for s in subjects]).astype(np.float32))
+
+
+def unlabelled_batches(items: list[Prepared], spec, fs: float, batch: int):
+    """A callable giving, on each call, every stride window of the normalised `items` as (B, C, L)
+    float32 tensors: the label sample need not exist (AdaBN's statistics need no labels)."""
+    import torch
+
+    from gaitcast.data.windows import window_view
+
+    L, S, _ = spec.samples(fs)
+
+    def gen():
+        for it in items:
+            if it.z.shape[0] < L:
+                continue
+            view = window_view(it.z, L)
+            starts = np.arange(0, it.z.shape[0] - L + 1, S)
+            for i in range(0, starts.size, batch):
+                yield torch.from_numpy(np.ascontiguousarray(view[starts[i:i + batch]], dtype=np.float32))
+    return gen
+
+
+def windowset_batches(ws: WindowSet, batch: int):
+    """A callable giving every window of `ws` as (B, C, L) float32 tensors, in order."""
+    import torch
+
+    def gen():
+        for i in range(0, len(ws), batch):
+            yield torch.from_numpy(ws.gather(np.arange(i, min(i + batch, len(ws)))))
+    return gen

@@ -44,6 +44,8 @@ class TrainedRun:
     mask: np.ndarray | None = None     # the run's mask (target's, or training average)
     steps: dict = field(default_factory=dict)
     path: Path | None = None
+    warnings: list = field(default_factory=list)   # what the run did differently from the usual steps
+    mask_source: str | None = None     # where the run's mask came from: calibration, training-average, given
 
     @property
     def window_length(self) -> int:
@@ -132,7 +134,7 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
     from gaitcast.training.config import load_config, validate
     from gaitcast.training.models import build_model
     from gaitcast.training.models.adabn import adapt_batchnorm
-    from gaitcast.training.steps import epoch_batches, train_main, train_timing
+    from gaitcast.training.steps import train_main, train_timing
 
     cfg = config if config is not None else load_config()
     validate(cfg)
@@ -163,13 +165,29 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
 
     log(f"preprocessing {len(train_recordings)} training + {len(calib_recordings)} calibration recording(s)")
     tr_items = [P.prepare(r, design) for r in train_recordings]
-    ca_items = [P.prepare(r, design) for r in calib_recordings]
+    ca_items = [P.prepare(r, design, angle_only_ok=True) for r in calib_recordings]
+    warns: list[str] = []
+    no_cycle = [it.key for it in ca_items if not P.has_cycles(it)]
+    if no_cycle:
+        warns.append(f"calibration recording(s) {', '.join(no_cycle)} hold no complete gait cycle: their "
+                     "windows are labelled with the angle only (G, mu, sigma and phases are per-cycle "
+                     "quantities), and they add nothing to the target's mask")
     stats = P.subject_stats(tr_items + ca_items, fs)
     masks = P.subject_masks(tr_items + ca_items, fs, d["threshold"].lower(), int(d["mask_bins"]))
     for it, r in zip(tr_items + ca_items, train_recordings + calib_recordings):
         P.normalise(it, r, *stats[r.subject], design)
     subjects = list(dict.fromkeys([r.subject for r in train_recordings + calib_recordings]))
-    masks_t = torch.from_numpy(np.stack([masks[s] for s in subjects]).astype(np.float32))
+    train_subjects = list(dict.fromkeys(r.subject for r in train_recordings))
+    if target in masks:
+        run_mask, mask_source = masks[target], "calibration"
+    else:
+        run_mask = (np.asarray(target_mask, np.float64) if target_mask is not None else
+                    np.mean(np.stack([masks[s] for s in train_subjects]), axis=0))
+        mask_source = "given" if target_mask is not None else "training-average"
+        if target is not None:
+            warns.append(f"target {target}: no complete gait cycle in its calibration part, so its mask is "
+                         f"the {'one passed in (target_mask)' if target_mask is not None else 'training subjects average'}")
+    masks_t = torch.from_numpy(np.stack([masks.get(s, run_mask) for s in subjects]).astype(np.float32))
     vf, cap = float(d["val_fraction"]), int(d["max_windows"])
     train_ws = P.build_windowset(tr_items, spec, fs, subjects, "train", vf, cap)
     val_ws = P.build_windowset(tr_items, spec, fs, subjects, "val", vf, cap)
@@ -182,53 +200,90 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
     model = build_model(name, len(channels), L, cfg["model"]["variant"])
     steps: dict = {}
     timing = None
+    bs = int(cfg["optim"]["batch_size"])
     if getattr(model, "activation_filter", False):
         log("step 1: timing predictor")
         timing, res = train_timing(train_ws, val_ws, cfg, out, resume, progress, log)
-        steps["timing"] = _res(res)
+        steps["timing"] = _res(res, len(train_ws), bs)
     decouple = bool(getattr(model, "decouple", False))
     t = train_ws.targets(decouple).astype(np.float64)
     scaler = (t.mean(axis=0), np.maximum(t.std(axis=0), 1e-6))
+    angle_scaler = (np.array([train_ws.angle.mean()]), np.array([max(float(train_ws.angle.std()), 1e-6)]))
     with torch.no_grad():
         model.target_mean.copy_(torch.from_numpy(scaler[0]))
         model.target_std.copy_(torch.from_numpy(scaler[1]))
     log(f"step 2: {name} ({cfg['model']['variant'] if name == 'proposed' else 'baseline'}) on "
         f"{len(train_ws)} windows, validating on {len(val_ws)}")
     steps["main"] = _res(train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out, resume,
-                                    progress, "main", log))
+                                    progress, "main", log, source_bn=name == "adabn"), len(train_ws), bs)
+    if name == "adabn":
+        steps["main"]["bn_statistics"] = f"exact, over the {len(train_ws)} training windows"
     if out is not None:
         torch.save(model.state_dict(), out / "model_offline.pt")
     if ca_items and cfg["finetune"]["epochs"] > 0:
-        cal_tr = P.build_windowset(ca_items, spec, fs, subjects, "train", vf, cap)
-        cal_va = P.build_windowset(ca_items, spec, fs, subjects, "val", vf, cap)
-        if len(cal_tr) < 2:
-            cal_tr, cal_va = P.build_windowset(ca_items, spec, fs, subjects, "all", 0.0, cap), cal_va
-        if len(cal_tr) < 2:
-            raise DataError(f"target {target}: its calibration part has {len(cal_tr)} labelled window(s); "
-                            "step 3 needs a longer calibration recording (raise finetune.calib_fraction)")
         if name == "adabn":
-            log(f"step 3: AdaBN statistics on {len(cal_tr) + len(cal_va)} calibration windows of {target}")
-            allw = P.build_windowset(ca_items, spec, fs, subjects, "all", 0.0, cap)
-            seen = adapt_batchnorm(model, (torch.from_numpy(allw.gather(i)) for i in
-                                           epoch_batches(len(allw), int(cfg["optim"]["batch_size"]), None, False)))
+            seen = adapt_batchnorm(model, P.unlabelled_batches(ca_items, spec, fs, bs))
+            log(f"step 3: AdaBN statistics on all {seen} calibration windows of {target}")
             steps["finetune"] = {"adabn_windows": seen}
         else:
-            log(f"step 3: fine-tuning on {len(cal_tr)} calibration windows of {target}")
-            steps["finetune"] = _res(train_main(model, cal_tr, cal_va, masks_t, scaler, cfg, timing, out,
-                                                resume, progress, "finetune", log))
+            steps["finetune"] = _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler,
+                                          angle_scaler, cfg, timing, out, resume, progress, log, target, warns)
     model.eval()
-    run_mask = masks[target] if target in masks else (
-        np.asarray(target_mask, np.float64) if target_mask is not None else
-        np.mean(np.stack([masks[s] for s in subjects]), axis=0))
-    run = TrainedRun(cfg, channels, fs, spec, design, stats, masks, model, timing, target, run_mask, steps, out)
+    for w in warns:
+        log(f"warning: {w}")
+    run = TrainedRun(cfg, channels, fs, spec, design, stats, masks, model, timing, target, run_mask, steps, out,
+                     warns, mask_source)
     if out is not None:
         save_run(run, out, data_fingerprint=fingerprint(train_recordings + calib_recordings))
     return run
 
 
-def _res(r) -> dict:
+def _res(r, n_windows: int, batch_size: int) -> dict:
+    from gaitcast.training.steps import epoch_batches
+
+    per_epoch = len(epoch_batches(n_windows, batch_size, None, False))
     return {"best_val": r.best_val, "best_epoch": r.best_epoch + 1, "epochs_run": r.epochs_run,
-            "stopped_early": r.stopped_early}
+            "stopped_early": r.stopped_early, "windows": n_windows,
+            "optimizer_steps": per_epoch * (r.best_epoch + 1), "optimizer_steps_run": per_epoch * r.epochs_run}
+
+
+def _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler, angle_scaler, cfg, timing, out,
+              resume, progress, log, target, warns) -> dict:
+    """Step 3 on the target's calibration windows. Windows inside complete gait cycles get the
+    normal loss; a model whose labels need cycles (A: G/mu/sigma, B: true-phase mask slice, C: true
+    phases) uses only those when there are any, else it trains on the angle alone
+    (`steps.angle_only_loss`); angle-only models use every window with an angle label. With fewer than
+    two labelled windows step 3 is skipped (recorded), the offline model kept."""
+    from gaitcast.training import pipeline as P
+    from gaitcast.training.steps import train_main
+
+    cal_tr = P.build_windowset(ca_items, spec, fs, subjects, "train", vf, cap)
+    cal_va = P.build_windowset(ca_items, spec, fs, subjects, "val", vf, cap)
+    if len(cal_tr) < 2:
+        cal_tr, cal_va = P.build_windowset(ca_items, spec, fs, subjects, "all", 0.0, cap), cal_va.subset([])
+    needs_cycles = any(bool(getattr(model, k, False)) for k in ("decouple", "predict_activation",
+                                                                 "activation_filter"))
+    labels = "cycles"
+    angle_only = None
+    if needs_cycles and not cal_tr.cycle_labelled.all():
+        full = np.flatnonzero(cal_tr.cycle_labelled)
+        if full.size >= 2:
+            labels = f"cycles ({len(cal_tr) - full.size} window(s) outside complete cycles left out)"
+            cal_tr = cal_tr.subset(full)
+            cal_va = cal_va.subset(np.flatnonzero(cal_va.cycle_labelled))
+        else:
+            labels, angle_only = "angle only (no complete gait cycle)", angle_scaler
+    elif not cal_tr.cycle_labelled.all():
+        labels = "angle (windows outside complete cycles included)"
+    if len(cal_tr) < 2:
+        warns.append(f"target {target}: its calibration part has {len(cal_tr)} labelled window(s); step 3 "
+                     "(fine-tuning) was skipped and the offline model kept (raise finetune.calib_fraction "
+                     "or record a longer calibration)")
+        return {"skipped": True, "windows": len(cal_tr)}
+    log(f"step 3: fine-tuning on {len(cal_tr)} calibration windows of {target} (labels: {labels})")
+    res = train_main(model, cal_tr, cal_va, masks_t, scaler, cfg, timing, out, resume, progress, "finetune",
+                     log, angle_only=angle_only)
+    return dict(_res(res, len(cal_tr), int(cfg["optim"]["batch_size"])), labels=labels)
 
 
 def fingerprint(recordings) -> str:
@@ -272,7 +327,8 @@ def save_run(run: TrainedRun, out, data_fingerprint: str = "") -> None:
         "target": run.target,
         "normalisation": {"subjects": {s: {"mean": m.tolist(), "std": sd.tolist()} for s, (m, sd) in run.stats.items()},
                           "run": {"mean": run.mean.tolist(), "std": run.std.tolist()}},
-        "steps": run.steps, "data_fingerprint": data_fingerprint,
+        "steps": run.steps, "warnings": list(run.warnings), "mask_source": run.mask_source,
+        "data_fingerprint": data_fingerprint,
     }
     tmp = out / "run.json.tmp"
     tmp.write_text(json.dumps(meta, indent=1) + "\n")
@@ -319,7 +375,7 @@ def load_run(path) -> TrainedRun:
     stats = {s: (np.asarray(v["mean"]), np.asarray(v["std"])) for s, v in meta["normalisation"]["subjects"].items()}
     design = ChainDesign.from_dict(json.loads((p / "filter.json").read_text()))
     return TrainedRun(cfg, channels, fs, spec, design, stats, masks, model, timing, meta.get("target"),
-                      run_mask, meta.get("steps", {}), p)
+                      run_mask, meta.get("steps", {}), p, list(meta.get("warnings", [])), meta.get("mask_source"))
 
 
 def predict(run: TrainedRun, recording, starts=None, subject=None, batch: int = 256) -> dict:

@@ -45,11 +45,13 @@ class Batcher:
     """Turns flat window indices of a WindowSet into model inputs and targets (torch tensors)."""
 
     def __init__(self, ws, masks_t=None, decouple=True, scaler=None, use_filter=False, predict_mask=False,
-                 perturb: float = 0.0, phases=None):
+                 perturb: float = 0.0, phases=None, angle_only: bool = False):
         self.ws, self.masks_t, self.decouple = ws, masks_t, decouple
         self.use_filter, self.predict_mask, self.perturb = use_filter, predict_mask, perturb
         self.phases = phases          # (N, 2) timing-predictor phases for the filter (validation/test)
-        t = ws.targets(decouple)
+        if angle_only:  # no cycles: the target is the angle (scaler = its (mean, std)), no mask target
+            self.decouple, self.predict_mask = False, False
+        t = ws.targets(self.decouple)
         if scaler is not None:
             t = (t - scaler[0]) / scaler[1]
         self.targets = torch.from_numpy(t.astype(np.float32))
@@ -104,6 +106,23 @@ def main_loss(alpha: float):
     return loss_fn
 
 
+def angle_only_loss(angle_scaler):
+    """Step 3 on windows without a complete gait cycle: MSE of the reconstructed angle (mu*G + sigma
+    for decoupled models) against the true angle, both z-scored with the training angle's (mean,
+    std). G, mu, sigma and the mask slice are undefined there, so L2 and L3 are not used."""
+    m, s = (float(np.asarray(v).reshape(-1)[0]) for v in angle_scaler)
+
+    def loss_fn(model, batch):
+        out = model(batch["x"])
+        if getattr(model, "decouple", False):
+            pred = (model.denormalise(out)["angle"][:, None] - m) / s
+        else:
+            pred = out["angle"]
+        loss = F.mse_loss(pred, batch["y"])
+        return loss, {"L_angle": loss.item()}
+    return loss_fn
+
+
 def timing_loss(model, batch):
     loss = F.mse_loss(model(batch["x"]), batch["y"])
     return loss, {}
@@ -155,21 +174,39 @@ def predict_phases(timing, ws) -> np.ndarray:
 
 
 def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path | None, resume: bool,
-               progress: bool, step: str = "main", log=None):
-    """Step 2 (step='main') or step 3 (step='finetune') for `model` in place."""
+               progress: bool, step: str = "main", log=None, source_bn: bool = False,
+               angle_only=None):
+    """Step 2 (step='main') or step 3 (step='finetune') for `model` in place. `source_bn`: before
+    every validation, set the batch-norm statistics to the exact statistics of the training windows
+    (AdaBN's source model; see models/adabn.py), so validation, selection and the saved model all
+    use them. `angle_only` = the training angle's (mean, std): train on the angle alone, for windows
+    without a complete gait cycle (`angle_only_loss`; filter slices at the timing predictor's phases)."""
     use_filter = bool(getattr(model, "activation_filter", False))
     predict_mask = bool(getattr(model, "predict_activation", False))
     decouple = bool(getattr(model, "decouple", False))
     perturb = float(cfg["main"]["phase_perturbation"])
-    tb = Batcher(train_ws, masks_t, decouple, scaler, use_filter, predict_mask, perturb)
+    ao = angle_only is not None
+    if ao and decouple:
+        scaler = angle_only
+    tr_phases = predict_phases(timing, train_ws) if (ao and use_filter and timing is not None) else None
+    tb = Batcher(train_ws, masks_t, decouple, scaler, use_filter, predict_mask, perturb, tr_phases, ao)
     val_phases = predict_phases(timing, val_ws) if (use_filter and timing is not None and len(val_ws)) else None
-    vb = Batcher(val_ws, masks_t, decouple, scaler, use_filter, predict_mask, 0.0, val_phases)
-    loss_fn = main_loss(float(cfg["main"]["alpha"]))
+    vb = Batcher(val_ws, masks_t, decouple, scaler, use_filter, predict_mask, 0.0, val_phases, ao)
+    loss_fn = angle_only_loss(angle_only if decouple else scaler) if ao else main_loss(float(cfg["main"]["alpha"]))
     bs = int(cfg["optim"]["batch_size"])
     if len(val_ws):
         val = lambda m: mean_loss(m, loss_fn, vb, len(val_ws))  # noqa: E731
     else:  # calibration too short to hold out windows: select on the training loss
         val = lambda m: mean_loss(m, loss_fn, tb, min(len(train_ws), 1024))  # noqa: E731
+    if source_bn:
+        from gaitcast.training.models.adabn import adapt_batchnorm
+        from gaitcast.training.pipeline import windowset_batches
+
+        plain_val, src = val, windowset_batches(train_ws, EVAL_BATCH)
+
+        def val(m):
+            adapt_batchnorm(m, src)
+            return plain_val(m)
     return fit(model, step_spec(cfg, step),
                lambda rng: epoch_batches(len(train_ws), bs, rng), tb,
                val, loss_fn, checkpoint=_ck(out, step), metrics_csv=_csv(out, step),

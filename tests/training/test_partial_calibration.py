@@ -1,0 +1,68 @@
+"""A calibration part holding less than one complete gait cycle (UCI 8A's first 30 %): training goes
+on, records what it did, and learns nothing from the target's data after the calibration part."""
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+import gaitcast  # noqa: E402,F401
+from gaitcast.data.labels import gait_labels  # noqa: E402
+from gaitcast.data.recording import Recording  # noqa: E402
+from gaitcast.errors import DataError  # noqa: E402
+from gaitcast.training.pipeline import head  # noqa: E402
+from gaitcast.training.run import train_pipeline  # noqa: E402
+
+FRACTION = 0.13  # S03's first complete cycle ends at 2.01 s of 14 s: the first 1.82 s hold none
+
+
+def parts(ds):
+    train = [r for r in ds if r.subject != "S03"]
+    rec = [r for r in ds if r.subject == "S03"][0]
+    return train, rec
+
+
+def test_the_calibration_part_has_no_complete_cycle(tiny_dataset):
+    _, rec = parts(tiny_dataset)
+    with pytest.raises(DataError, match="no gait cycles"):
+        gait_labels(head(rec, FRACTION))
+
+
+@pytest.mark.parametrize("model,labels", [("proposed", "angle only (no complete gait cycle)"),
+                                          ("stcnn", "angle (windows outside complete cycles included)")])
+def test_partial_cycle_calibration_trains_and_records_it(tmp_path, tiny_dataset, tiny_config, model, labels):
+    train, rec = parts(tiny_dataset)
+    cfg = tiny_config(model={"name": model})
+    run = train_pipeline(train, [head(rec, FRACTION)], cfg, out=tmp_path, progress=False)
+    meta = json.loads((tmp_path / "run.json").read_text())
+    ft = meta["steps"]["finetune"]
+    assert ft["labels"] == labels and ft["windows"] >= 2 and ft["epochs_run"] == cfg["finetune"]["epochs"]
+    assert meta["mask_source"] == "training-average"
+    assert any("no complete gait cycle" in w for w in meta["warnings"])
+    # normalisation from the calibration part; mask = the training subjects' average (as for k = 0)
+    assert meta["target"] == "S03" and "S03" in meta["normalisation"]["subjects"]
+    np.testing.assert_allclose(run.mask, np.mean([run.masks["S01"], run.masks["S02"]], axis=0))
+    assert "S03" not in run.masks
+
+
+def test_partial_cycle_calibration_does_not_see_the_rest_of_the_recording(tiny_dataset, tiny_config):
+    train, rec = parts(tiny_dataset)
+    n = int(round(rec.emg.shape[0] * FRACTION))
+    m = int(round(rec.angle.size * FRACTION))
+    emg, ang = rec.emg.copy(), rec.angle.copy()
+    emg[n:] += np.random.default_rng(1).normal(0, 5 * emg.std(), emg[n:].shape)
+    ang[m:] = ang[m:][::-1]
+    other = Recording(emg, rec.emg_fs, ang, rec.angle_fs, rec.channels, rec.subject, rec.trial, rec.speed_kmh)
+    cfg = tiny_config()
+    a = train_pipeline(train, [head(rec, FRACTION)], cfg, progress=False)
+    b = train_pipeline(train, [head(other, FRACTION)], cfg, progress=False)
+    for k, v in a.model.state_dict().items():
+        assert torch.equal(v, b.model.state_dict()[k]), k
+    np.testing.assert_array_equal(a.mean, b.mean)
+
+
+def test_a_calibration_part_shorter_than_a_window_skips_step_3(tiny_dataset, tiny_config):
+    train, rec = parts(tiny_dataset)
+    run = train_pipeline(train, [head(rec, 0.02)], tiny_config(model={"name": "stcnn"}), progress=False)
+    assert run.steps["finetune"] == {"skipped": True, "windows": 0}
+    assert any("step 3 (fine-tuning) was skipped" in w for w in run.warnings)
