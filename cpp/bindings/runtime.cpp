@@ -64,6 +64,9 @@ py::array window_array(const float* p, int C, int L) {
 struct PyLoop {
   std::unique_ptr<SampleQueue> queue;
   std::unique_ptr<FixedPeriodLoop> loop;
+  // Time the loop's thread waited for the GIL before each sink call; written and read with the
+  // GIL held.
+  std::shared_ptr<LatencyHistogram> gil_wait = std::make_shared<LatencyHistogram>();
   // Destroyed with the GIL held: the loop thread may be waiting for it inside the sink, so stop it
   // with the GIL released, then drop the sink (a Python object) with the GIL held again.
   ~PyLoop() {
@@ -79,6 +82,11 @@ py::dict loop_stats_dict(const LoopStats& s) {
   py::dict d;
   d["realtime"] = s.realtime;
   d["realtime_note"] = s.realtime_note;
+  d["policy_priority"] = s.policy_priority;
+  d["cpu"] = s.cpu;
+  d["cpu_note"] = s.cpu_note;
+  d["data_wakeups"] = s.data_wakeups;
+  d["late_data"] = s.late_data;
   d["memory_locked"] = s.memory_locked;
   d["memory_note"] = s.memory_note;
   d["cycles"] = s.cycles;
@@ -217,7 +225,7 @@ void bind_runtime(py::module_& m) {
 
   py::class_<PyLoop>(m, "Loop", "Fixed-period loop on its own thread, fed through a sample queue")
       .def(py::init([](std::shared_ptr<Runtime> rt, std::size_t queue_samples, py::object sink, double period_s,
-                       int realtime_priority, bool lock_memory) {
+                       int realtime_priority, bool lock_memory, bool wake_on_data, int cpu) {
              if (!(period_s > 0)) throw py::value_error("Loop: period_s must be > 0");
              auto pl = std::make_unique<PyLoop>();
              pl->queue = std::make_unique<SampleQueue>(rt->channels(), queue_samples);
@@ -225,11 +233,16 @@ void bind_runtime(py::module_& m) {
              cfg.period = std::chrono::nanoseconds(static_cast<std::int64_t>(period_s * 1e9));
              cfg.realtime_priority = realtime_priority;
              cfg.lock_memory = lock_memory;
+             cfg.wake_on_data = wake_on_data;
+             cfg.cpu = cpu;
              FixedPeriodLoop::Sink s;
              if (!sink.is_none()) {
                // The sink runs on the loop's thread: take the GIL only for the Python call.
-               s = [sink](const Prediction& p) {
+               s = [sink, hist = pl->gil_wait](const Prediction& p) {
+                 const auto t0 = std::chrono::steady_clock::now();
                  py::gil_scoped_acquire gil;
+                 hist->record(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                  std::chrono::steady_clock::now() - t0).count());
                  py::array_t<PredictionRow> a(1);
                  a.mutable_data()[0] = to_row(p);
                  sink(a[py::int_(0)]);
@@ -239,7 +252,8 @@ void bind_runtime(py::module_& m) {
              return pl;
            }),
            py::arg("runtime"), py::arg("queue_samples"), py::arg("sink") = py::none(), py::arg("period_s") = 0.05,
-           py::arg("realtime_priority") = 80, py::arg("lock_memory") = false, py::keep_alive<1, 2>())
+           py::arg("realtime_priority") = 80, py::arg("lock_memory") = false, py::arg("wake_on_data") = false,
+           py::arg("cpu") = -1, py::keep_alive<1, 2>())
       .def("push",
            [](PyLoop& l, const py::array& block) {
              gaitcast::py_checks::require_2d(block, l.queue->channels(), "Loop.push");
@@ -258,5 +272,9 @@ void bind_runtime(py::module_& m) {
       }, py::arg("cycles"))
       .def_property_readonly("running", [](const PyLoop& l) { return l.loop->running(); })
       .def_property_readonly("dropped", [](const PyLoop& l) { return l.queue->dropped(); })
-      .def("stats", [](const PyLoop& l) { return loop_stats_dict(l.loop->stats()); });
+      .def("stats", [](const PyLoop& l) {
+        py::dict d = loop_stats_dict(l.loop->stats());
+        d["gil_wait"] = hist_dict(*l.gil_wait);
+        return d;
+      });
 }

@@ -5,6 +5,7 @@
 #include <sys/mman.h>
 #include <time.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <stdexcept>
@@ -43,7 +44,32 @@ std::size_t SampleQueue::push(const float* rows, std::size_t n) {
   count_ += take;
   dropped_ += n - take;
   next_index_ += n;  // dropped samples consume their indices: the consumer sees the jump
+  last_push_ns_ = mono_ns();
+  cv_.notify_all();  // under the lock: a waiter cannot miss it between its check and its wait
   return take;
+}
+
+std::uint64_t SampleQueue::offered() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return next_index_;
+}
+
+std::int64_t SampleQueue::last_push_ns() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return last_push_ns_;
+}
+
+bool SampleQueue::wait_for_index(std::uint64_t index, std::int64_t deadline_ns, const std::atomic<bool>& cancel) {
+  std::unique_lock<std::mutex> lock(mu_);
+  // libstdc++'s steady_clock is CLOCK_MONOTONIC, the clock of every deadline here.
+  const std::chrono::steady_clock::time_point tp{std::chrono::nanoseconds(deadline_ns)};
+  cv_.wait_until(lock, tp, [&] { return next_index_ >= index || cancel.load(); });
+  return next_index_ >= index;
+}
+
+void SampleQueue::wake() {
+  std::lock_guard<std::mutex> lock(mu_);
+  cv_.notify_all();
 }
 
 std::size_t SampleQueue::pop(float* dst, std::size_t max_samples, std::uint64_t& first_index) {
@@ -96,8 +122,11 @@ void FixedPeriodLoop::setup_realtime() {
     sched_param sp{};
     sp.sched_priority = cfg_.realtime_priority;
     const int rc = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &sp);
-    if (rc == 0) {
-      stats_.realtime = true;
+    int pol = SCHED_OTHER;
+    sched_param now{};
+    if (rc == 0 && ::pthread_getschedparam(::pthread_self(), &pol, &now) == 0 && pol == SCHED_FIFO) {
+      stats_.realtime = true;  // read back: what the kernel applied, not what was asked
+      stats_.policy_priority = now.sched_priority;
     } else {
       stats_.realtime_note = std::string("SCHED_FIFO priority ") + std::to_string(cfg_.realtime_priority) +
                              " refused: " + std::strerror(rc) +
@@ -106,6 +135,26 @@ void FixedPeriodLoop::setup_realtime() {
   } else {
     stats_.realtime_note = "not requested";
   }
+  if (cfg_.cpu >= 0) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cfg_.cpu, &set);
+    const int rc = ::pthread_setaffinity_np(::pthread_self(), sizeof(set), &set);
+    if (rc == 0) {
+      stats_.cpu = cfg_.cpu;
+    } else {
+      stats_.cpu_note = "pinning to CPU " + std::to_string(cfg_.cpu) + " refused: " + std::strerror(rc);
+    }
+  }
+}
+
+std::uint64_t FixedPeriodLoop::next_boundary() const {
+  // The runtime predicts at samples L-1, L-1+S, ...: the first of them not yet processed.
+  const std::uint64_t L = static_cast<std::uint64_t>(rt_.window_length());
+  const std::uint64_t S = static_cast<std::uint64_t>(rt_.stride());
+  const std::uint64_t seen = rt_.samples_seen();
+  const std::uint64_t k = seen + 1 > L ? (seen + 1 - L + S - 1) / S : 0;
+  return L - 1 + k * S;
 }
 
 void FixedPeriodLoop::cycle_once() {
@@ -114,6 +163,7 @@ void FixedPeriodLoop::cycle_once() {
   BlockMeta meta;
   meta.first_counter = &first;
   rt_.process(block_.data(), n, preds_, n ? meta : BlockMeta{});
+  if (n) consumed_ = first + n;
   std::lock_guard<std::mutex> lock(stats_mu_);
   for (const Prediction& p : preds_) {
     const std::int64_t t0 = mono_ns();
@@ -127,11 +177,65 @@ void FixedPeriodLoop::cycle_once() {
 
 void FixedPeriodLoop::run(std::uint64_t cycles) {
   running_ = true;
-  // run() may be called on the caller's own thread: give its scheduling and memory locking back.
+  // run() may be called on the caller's own thread: give its scheduling, affinity and memory
+  // locking back.
   int old_policy = SCHED_OTHER;
   sched_param old_param{};
   ::pthread_getschedparam(::pthread_self(), &old_policy, &old_param);
+  cpu_set_t old_set;
+  CPU_ZERO(&old_set);
+  const bool have_old_set = ::pthread_getaffinity_np(::pthread_self(), sizeof(old_set), &old_set) == 0;
   setup_realtime();
+  if (cfg_.wake_on_data) {
+    run_on_data(cycles);
+  } else {
+    run_on_grid(cycles);
+  }
+  if (stats_.realtime) ::pthread_setschedparam(::pthread_self(), old_policy, &old_param);
+  if (stats_.cpu >= 0 && have_old_set) ::pthread_setaffinity_np(::pthread_self(), sizeof(old_set), &old_set);
+  if (stats_.memory_locked) ::munlockall();
+  running_ = false;
+}
+
+void FixedPeriodLoop::run_on_data(std::uint64_t cycles) {
+  const std::int64_t period = cfg_.period.count();
+  const std::int64_t S = rt_.stride();
+  // The boundary due first is due one period from now; each later one a period after the one
+  // before, whatever happened between: deadlines stay on the data's schedule.
+  const std::int64_t d0 = mono_ns() + period;
+  const std::uint64_t b0 = next_boundary();
+  auto due = [&](std::uint64_t b) { return d0 + static_cast<std::int64_t>((b - b0) / S) * period; };
+  std::int64_t not_before = 0;  // after a watchdog cycle the next one waits at least a period
+  for (std::uint64_t k = 0; (cycles == 0 || k < cycles) && !stop_.load(); ++k) {
+    const std::uint64_t nb = next_boundary();
+    const std::int64_t wake_at = std::max(due(nb), not_before);
+    const std::uint64_t need = consumed_ + (nb + 1 - rt_.samples_seen());
+    const bool got = queue_.wait_for_index(need, wake_at, stop_);
+    if (stop_.load()) break;
+    const std::int64_t woke = mono_ns();
+    const std::int64_t trigger = got ? std::min(queue_.last_push_ns(), woke) : wake_at;
+    cycle_once();
+    const std::int64_t done = mono_ns();
+    const std::uint64_t nb2 = next_boundary();
+    std::lock_guard<std::mutex> lock(stats_mu_);
+    ++stats_.cycles;
+    stats_.wake_late.record(woke - trigger);
+    stats_.cycle.record(done - woke);
+    if (got) {
+      ++stats_.data_wakeups;
+    } else {
+      ++stats_.late_data;
+      not_before = wake_at + period;
+    }
+    if (nb2 > nb && done > due(nb2)) {
+      // Overrun: this cycle's own work ran past the next boundary's deadline.
+      ++stats_.overruns;
+      stats_.missed_cycles += static_cast<std::uint64_t>((done - due(nb2)) / period + 1);
+    }
+  }
+}
+
+void FixedPeriodLoop::run_on_grid(std::uint64_t cycles) {
   const std::int64_t period = cfg_.period.count();
   std::int64_t deadline = mono_ns() + period;
   for (std::uint64_t k = 0; (cycles == 0 || k < cycles) && !stop_.load(); ++k) {
@@ -152,9 +256,6 @@ void FixedPeriodLoop::run(std::uint64_t cycles) {
       deadline += missed * period;
     }
   }
-  if (stats_.realtime) ::pthread_setschedparam(::pthread_self(), old_policy, &old_param);
-  if (stats_.memory_locked) ::munlockall();
-  running_ = false;
 }
 
 void FixedPeriodLoop::start() {
@@ -165,6 +266,7 @@ void FixedPeriodLoop::start() {
 
 void FixedPeriodLoop::stop() {
   stop_ = true;
+  queue_.wake();
   if (thread_.joinable()) thread_.join();
 }
 

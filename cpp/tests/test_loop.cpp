@@ -113,3 +113,59 @@ TEST(FixedPeriodLoop, ThreadStartStopAndGapFromDroppedSamples) {
   EXPECT_TRUE(any_flags.load() & flags::kGap);
   EXPECT_EQ(rt->quality().counts().missing_samples, 150u);
 }
+
+TEST(FixedPeriodLoop, WakeOnDataRunsTheCycleWhenTheBoundarySampleArrives) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  int C = 0;
+  const auto raw = read_recording(C);
+  auto rt = Runtime::open(kData + "/decoupled");  // L = 100, S = 25
+  SampleQueue q(C, 2000);
+  std::atomic<int> n{0};
+  std::atomic<std::int64_t> last{-1};
+  LoopConfig cfg;
+  cfg.period = 60s;  // the watchdog never fires within this test: only data can wake the loop
+  cfg.realtime_priority = 0;
+  cfg.lock_memory = false;
+  cfg.wake_on_data = true;
+  FixedPeriodLoop loop(*rt, q, [&](const Prediction& p) { last = p.sample_index; ++n; }, cfg);
+  loop.start();
+  q.push(raw.data(), 99);  // one short of the first boundary (sample 99)
+  std::this_thread::sleep_for(20ms);
+  EXPECT_EQ(n.load(), 0);
+  q.push(&raw[99 * C], 1);
+  for (int i = 0; i < 5000 && n.load() < 1; ++i) std::this_thread::sleep_for(1ms);
+  EXPECT_EQ(n.load(), 1);
+  EXPECT_EQ(last.load(), 99);
+  q.push(&raw[100 * C], 50);  // two more boundaries (124, 149) in one block
+  for (int i = 0; i < 5000 && n.load() < 3; ++i) std::this_thread::sleep_for(1ms);
+  loop.stop();  // wakes the waiting loop at once (its deadline is a minute away)
+  const auto st = loop.stats();
+  EXPECT_EQ(n.load(), 3);
+  EXPECT_EQ(last.load(), 149);
+  EXPECT_EQ(st.late_data, 0u);
+  EXPECT_GE(st.data_wakeups, 2u);
+  EXPECT_EQ(st.overruns, 0u);
+}
+
+TEST(FixedPeriodLoop, WakeOnDataWatchdogFiresWithoutData) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  int C = 0;
+  const auto raw = read_recording(C);
+  auto rt = Runtime::open(kData + "/decoupled");
+  SampleQueue q(C, 2000);
+  int n = 0;
+  LoopConfig cfg;
+  cfg.period = 5ms;
+  cfg.realtime_priority = 0;
+  cfg.lock_memory = false;
+  cfg.wake_on_data = true;
+  FixedPeriodLoop loop(*rt, q, [&](const Prediction&) { ++n; }, cfg);
+  q.push(raw.data(), 50);  // half a window: no boundary can complete
+  loop.run(3);
+  const auto st = loop.stats();
+  EXPECT_EQ(st.cycles, 3u);
+  EXPECT_EQ(st.late_data, 3u);  // every deadline reached before the boundary's sample
+  EXPECT_EQ(st.data_wakeups, 0u);
+  EXPECT_EQ(st.samples, 50u);   // the watchdog cycles still drained the queue
+  EXPECT_EQ(n, 0);
+}

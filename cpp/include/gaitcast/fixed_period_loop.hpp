@@ -2,10 +2,14 @@
 // clock it reads the samples queued since the last cycle, updates the runtime, and writes each
 // prediction to a sink. A cycle that ends after its next deadline is an overrun; the deadlines it
 // skipped are counted as missed cycles (never made up by running late cycles back to back).
+// With wake_on_data a cycle starts as soon as the sample that completes the next stride boundary
+// is queued, and the deadline (the boundary's expected arrival plus the caller's margin) is only a
+// watchdog: it fires a cycle without that sample when the data is late (counted, late_data).
 #pragma once
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <mutex>
@@ -33,12 +37,23 @@ class SampleQueue {
   std::size_t pop(float* dst, std::size_t max_samples, std::uint64_t& first_index);
   std::uint64_t dropped() const;
   std::size_t size() const;
+  // Arrival index the next offered sample gets (= samples offered so far).
+  std::uint64_t offered() const;
+  // Blocks until offered() >= index, `cancel` (after wake()) or the CLOCK_MONOTONIC time
+  // deadline_ns; true when the index was reached.
+  // CLOCK_MONOTONIC time (ns) of the last push.
+  std::int64_t last_push_ns() const;
+  bool wait_for_index(std::uint64_t index, std::int64_t deadline_ns, const std::atomic<bool>& cancel);
+  // Wakes a waiter so that it sees `cancel` (stop).
+  void wake();
 
  private:
   int C_;
   std::size_t cap_;
   std::vector<float> buf_;
   mutable std::mutex mu_;
+  std::condition_variable cv_;
+  std::int64_t last_push_ns_ = 0;
   std::size_t head_ = 0, count_ = 0;  // head_: oldest sample's slot
   std::uint64_t head_index_ = 0;       // arrival index of the oldest queued sample
   std::uint64_t next_index_ = 0;       // arrival index the next offered sample gets
@@ -49,11 +64,18 @@ struct LoopConfig {
   std::chrono::nanoseconds period = std::chrono::milliseconds(50);
   int realtime_priority = 80;  // SCHED_FIFO priority when permitted; 0 = do not ask
   bool lock_memory = true;     // mlockall(MCL_CURRENT | MCL_FUTURE) when permitted
+  bool wake_on_data = false;   // start each cycle when its stride boundary's sample is queued
+  int cpu = -1;                // pin the loop's thread to this CPU (-1: leave the affinity alone)
 };
 
 struct LoopStats {
-  bool realtime = false;        // SCHED_FIFO granted
+  bool realtime = false;        // SCHED_FIFO granted (read back from the thread)
+  int policy_priority = 0;      // the thread's SCHED_FIFO priority as read back (0: not FIFO)
   std::string realtime_note;    // why not, when not
+  int cpu = -1;                 // the CPU the thread is pinned to (-1: not pinned)
+  std::string cpu_note;         // why not, when asked and refused
+  std::uint64_t data_wakeups = 0;  // wake_on_data: cycles started by the boundary's sample
+  std::uint64_t late_data = 0;     // wake_on_data: deadlines reached before that sample
   bool memory_locked = false;
   std::string memory_note;
   std::uint64_t cycles = 0, overruns = 0, missed_cycles = 0, predictions = 0, samples = 0;
@@ -86,6 +108,9 @@ class FixedPeriodLoop {
  private:
   void setup_realtime();
   void cycle_once();
+  void run_on_data(std::uint64_t cycles);
+  void run_on_grid(std::uint64_t cycles);
+  std::uint64_t next_boundary() const;  // runtime sample count of the next stride boundary
 
   Runtime& rt_;
   SampleQueue& queue_;
@@ -93,6 +118,7 @@ class FixedPeriodLoop {
   LoopConfig cfg_;
   std::vector<float> block_;
   std::vector<Prediction> preds_;
+  std::uint64_t consumed_ = 0;  // queue arrival index after the last sample popped
   std::atomic<bool> stop_{false}, running_{false};
   std::thread thread_;
   mutable std::mutex stats_mu_;

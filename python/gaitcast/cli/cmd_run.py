@@ -25,8 +25,10 @@ def register(sub) -> None:
     p.add_argument("--lsl-config", help="your own lsl_api.cfg instead of the loopback-only one")
     p.add_argument("--link-option", action="append", default=[], metavar="KEY=VALUE",
                    help="option for the link (e.g. profile=cubemars_v3, motor_id=2)")
-    p.add_argument("--margin-ms", type=float, default=2.0,
-                   help="loop cycle offset after a stride's last block arrives (default 2 ms)")
+    p.add_argument("--margin-ms", type=float, default=5.0,
+                   help="watchdog slack: how late a stride's last block may arrive before the loop "
+                        "runs that cycle without it (default 5 ms; the loop wakes on the block "
+                        "itself, so the margin adds no latency)")
     p.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
@@ -62,6 +64,19 @@ def print_summary(s: dict, out=sys.stdout) -> None:
           f"worst {f(s['lead_time_min_ms'])} ms", file=out)
     print(f"  missed deadlines {s['missed_deadlines']}, send jitter |p99| "
           f"{f(s['send_jitter_ms']['p99'], 3)} ms", file=out)
+    st = s.get("stages_ms") or {}
+    parts = [f"{k} {f(v.get('p50'))}/{f(v.get('p99'))}" for k, v in st.items()
+             if k != "total" and v.get("n")]
+    if parts:
+        print("  stages p50/p99 ms: " + ", ".join(parts), file=out)
+    lp = s.get("loop") or {}
+    if lp:
+        rt = (f"SCHED_FIFO {lp.get('policy_priority')}" if lp.get("realtime")
+              else f"not real-time ({lp.get('realtime_note', '')})")
+        cpu = f" on CPU {lp['cpu']}" if lp.get("cpu", -1) >= 0 else ""
+        print(f"  loop: {rt}{cpu}; {lp.get('cycles', 0)} cycles ({lp.get('data_wakeups', 0)} woken by "
+              f"data, {lp.get('late_data', 0)} by the watchdog: data late), {lp.get('overruns', 0)} "
+              f"overruns", file=out)
     ev = {k[6:]: v for k, v in s["counters"].items() if k.startswith("event_")}
     if ev:
         print("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(ev.items())), file=out)

@@ -8,10 +8,10 @@ Three threads share the work so none of them blocks another:
   telemetry  polls the link, matches each TELEMETRY to its target by sequence number, watches for a
              silent or faulted device, and writes finished rows to the session log
 
-The loop's cycles are phased to the data: it is started one stride before the first full window,
-`margin_ms` after a block arrives, so each cycle runs just after the block that completes a stride
-boundary has arrived (a replay and the loop share the monotonic clock; an amplifier's clock drifts,
-and the `wait` stage in the report shows it).
+The loop wakes on data: each cycle starts when the block that completes its stride boundary is
+pushed. Its deadlines (started one stride before the first full window, `margin_ms` after a block
+arrived, then every period) are a watchdog only: a boundary whose block is later than that runs a
+cycle without it (counted, `late_data`) and is processed the moment it arrives.
 """
 from __future__ import annotations
 
@@ -45,9 +45,9 @@ _REPORTED_FAULTS = 1 | 8 | 16 | 32   # clamp bits are routine, reported through 
 
 class OnlineSession:
     def __init__(self, runtime, source, sink, log_dir, duration_s: float | None = None,
-                 fault_policy: P.FaultPolicy | None = None, margin_ms: float = 2.0,
+                 fault_policy: P.FaultPolicy | None = None, margin_ms: float = 5.0,
                  realtime_priority: int = 80, progress=None, meta: dict | None = None,
-                 check_units: str | None = None, device_log=None):
+                 check_units: str | None = None, device_log=None, pin_cpus: bool = True):
         self.rt, self.source, self.sink = runtime, source, sink
         self.policy = fault_policy or P.FaultPolicy()
         self.fs = float(runtime.fs)
@@ -67,6 +67,7 @@ class OnlineSession:
         self.duration_s, self.margin_ms, self.progress = duration_s, margin_ms, progress
         self.device_log = device_log
         self.realtime_priority = realtime_priority
+        self._cpus = self._placement() if pin_cpus else None
         self.warmup_ms = self._warm_up()
         truth = source.true_angle()
         self._truth = None if truth is None else (np.asarray(truth[0], float), float(truth[1]))
@@ -102,6 +103,7 @@ class OnlineSession:
         self._storms = 0
         self._status_wanted = False
         self._device_faults_seen = 0
+        self.threads: dict[str, dict] = {}
 
     # ---- helpers -----------------------------------------------------------------------------
 
@@ -118,6 +120,34 @@ class OnlineSession:
         self.rt.reset()
         self.rt.reset_histograms()
         return worst
+
+    @staticmethod
+    def _placement():
+        """(loop CPU, CPUs for the session's Python threads): the loop gets the last allowed CPU
+        to itself, so the reader and telemetry threads (SCHED_FIFO too) never queue behind its
+        compute and the loop never migrates. None with fewer than two CPUs."""
+        try:
+            allowed = sorted(os.sched_getaffinity(0))
+        except (AttributeError, OSError):
+            return None
+        if len(allowed) < 2:
+            return None
+        return allowed[-1], set(allowed[:-1])
+
+    def _place_this_thread(self, name: str) -> None:
+        """Keep a Python thread off the loop's CPU, and note what it actually got."""
+        if self._cpus is not None:
+            try:
+                os.sched_setaffinity(0, self._cpus[1])
+            except OSError as exc:
+                self.event("cpu_affinity_refused", thread=name, error=exc.strerror)
+        try:
+            pol = os.sched_getscheduler(0)
+            prio = os.sched_getparam(0).sched_priority
+            self.threads[name] = {"policy": "SCHED_FIFO" if pol == os.SCHED_FIFO else "SCHED_OTHER",
+                                  "priority": prio, "cpus": sorted(os.sched_getaffinity(0))}
+        except (AttributeError, OSError):
+            pass
 
     def event(self, kind: str, t_us: int | None = None, **detail) -> None:
         self.counters[f"event_{kind}"] += 1
@@ -161,6 +191,7 @@ class OnlineSession:
     # ---- loop thread -------------------------------------------------------------------------
 
     def _on_prediction(self, p) -> None:
+        # Runs on the loop's thread with the GIL: the target goes out first, the row is built after.
         t_ready = now_us()
         s = int(p["sample_index"])
         blocks = self._blocks
@@ -169,16 +200,7 @@ class OnlineSession:
         _, t_arr, t_hand, t_data = blocks[0] if blocks else (0, t_ready, t_ready, t_ready)
         flags = int(p["flags"])
         angle = float(p["angle_deg"])
-        row = {"sample_index": s, "t_stream_s": s / self.fs, "angle_deg": angle,
-               "pattern": float(p["pattern"]), "mu": float(p["mu"]), "sigma": float(p["sigma"]),
-               "phase_start": float(p["phase_start"]), "phase_end": float(p["phase_end"]),
-               "flags": flags, "compute_us": int(p["total_ns"]) // 1000,
-               "true_deg": self._true_at(s / self.fs + self.horizon_stream_s),
-               "t_arrival_us": t_arr, "t_handover_us": t_hand, "t_ready_us": t_ready}
-        if flags & 16:
-            self.counters["predictions_nonfinite_input"] += 1
-        if flags & _HELD:
-            self.counters["predictions_held_by_runtime"] += 1
+        row = {"t_arrival_us": t_arr, "t_handover_us": t_hand, "t_ready_us": t_ready}
         with self._lock:
             # Stale: its data is more than a period old, judged by when the data should have
             # arrived (a backlog released after a stall arrives "now" but is old).
@@ -194,6 +216,15 @@ class OnlineSession:
                 row["action"] = "safe"
                 if self.state == P.SAFE and not (flags & _NOT_CLEAN):
                     self._want_enable = True     # the main thread re-enables; the loop never blocks
+            row.update({"sample_index": s, "t_stream_s": s / self.fs, "angle_deg": angle,
+                        "pattern": float(p["pattern"]), "mu": float(p["mu"]), "sigma": float(p["sigma"]),
+                        "phase_start": float(p["phase_start"]), "phase_end": float(p["phase_end"]),
+                        "flags": flags, "compute_us": int(p["total_ns"]) // 1000,
+                        "true_deg": self._true_at(s / self.fs + self.horizon_stream_s)})
+        if flags & 16:
+            self.counters["predictions_nonfinite_input"] += 1
+        if flags & _HELD:
+            self.counters["predictions_held_by_runtime"] += 1
         if row["action"] != "sent":
             self._finish(row)
 
@@ -225,6 +256,7 @@ class OnlineSession:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority - 2))
             except OSError:
                 pass
+        self._place_this_thread("telemetry")
         fd = self.sink.fileno()
         while not self._tele_stop.is_set():
             try:
@@ -479,6 +511,12 @@ class OnlineSession:
                     "rtprio limit: expect occasional late cycles under load")
 
     def _reader_restore(self) -> None:
+        aff = getattr(self, "_old_affinity", None)
+        if aff:
+            try:
+                os.sched_setaffinity(0, aff)
+            except OSError:
+                pass
         old = getattr(self, "_old_sched", None)
         if old is not None:
             try:
@@ -494,6 +532,11 @@ class OnlineSession:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 old_handlers[sig] = signal.signal(sig, self.request_stop)
         rt_note = self._reader_realtime()
+        try:
+            self._old_affinity = os.sched_getaffinity(0)
+        except (AttributeError, OSError):
+            self._old_affinity = None
+        self._place_this_thread("reader")
         self.counters["reader_realtime"] = int(rt_note == "")
         if rt_note:
             self.event("reader_not_realtime", note=rt_note)
@@ -506,7 +549,8 @@ class OnlineSession:
         gc.freeze()
         gc.disable()
         loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6, queue_s=30.0,
-                            realtime_priority=self.realtime_priority, lock_memory=False)
+                            realtime_priority=self.realtime_priority, lock_memory=False,
+                            wake_on_data=True, cpu=self._cpus[0] if self._cpus else -1)
         self._loop = loop
         self._tele_stop = threading.Event()
         tele = threading.Thread(target=self._telemetry_loop, name="gaitcast-telemetry", daemon=True)
@@ -522,11 +566,13 @@ class OnlineSession:
                 blk = self.source.read(timeout_s=0.02)
                 now = now_us()
                 if blk is not None:
-                    acc = loop.push(blk.samples)
+                    # Recorded before the push: the loop wakes on it and its sink looks it up.
+                    t_data = self._data_time(blk)
                     t_hand = now_us()
+                    self._blocks.append((blk.end_index, blk.t_arrival_us, t_hand, t_data))
+                    acc = loop.push(blk.samples)
                     if acc < blk.samples.shape[0]:
                         self.counters["queue_dropped_samples"] += blk.samples.shape[0] - acc
-                    self._blocks.append((blk.end_index, blk.t_arrival_us, t_hand, self._data_time(blk)))
                     if stalled:
                         self.event("source_resumed", gap_ms=(blk.t_arrival_us - last_data) / 1000)
                         stalled = False
@@ -622,6 +668,9 @@ class OnlineSession:
             "targets_held": int(self.counters["targets_held"]),
             "telemetry_received": int(self.counters["telemetry_received"]),
             "stale": int(self.counters["stale"]),
-            "loop": {k: v for k, v in loop_stats.items() if isinstance(v, (int, float, str, bool))},
+            "loop": {**{k: v for k, v in loop_stats.items() if isinstance(v, (int, float, str, bool))},
+                     **{f"{k}_ms": {q: loop_stats[k][f"{q}_ns"] / 1e6 for q in ("p50", "p99", "max")}
+                        for k in ("gil_wait", "wake_late", "output") if k in loop_stats}},
+            "threads": dict(self.threads),
             "counters": counters,
         }
