@@ -221,7 +221,8 @@ def _phase_window_encoder(enc):
         def forward(self, x):  # (B, C, L) -> (B, C*T2*16), flattened (channel, time, filter)
             e = self.enc
             B, C, L = x.shape
-            h = (torch.matmul(e.spatial.weight, x) + e.spatial.bias[:, None]).reshape(B * C, L, 1)
+            x2 = x.reshape(C, L) if B == 1 else x  # 2-D MatMul: ORT's broadcasting one allocates 7 blocks more per run
+            h = (torch.matmul(e.spatial.weight, x2) + e.spatial.bias[:, None]).reshape(B * C, L, 1)
             for i, (P, R, O, J) in enumerate(self.meta):
                 N, T, Fi = h.shape
                 rows = (J + R - 1) * P

@@ -63,3 +63,30 @@ def test_bench_runtime_prints_stages_percentiles_and_ratios(tmp_path, capsys):
     for k in ("hop_p50_ms", "hop_p99_ms", "hop_max_ms", "torch_hop_p50_ms", "speedup_vs_torch"):
         assert isinstance(fig[k], float) and fig[k] > 0, k
     assert fig["hops"] == 300 and fig["hop_p50_ms"] <= fig["hop_p99_ms"] <= fig["hop_max_ms"]
+
+
+def test_bench_runtime_reports_bandwidth_and_quantised_bundles_side_by_side(tmp_path, capsys):
+    pytest.importorskip("torch")
+    j = tmp_path / "bench.json"
+    rc = main(["bench", "runtime", "--hops", "200", "--ref-hops", "10", "--channels", "4", "--fs", "400",
+               "--quantize", "w8", "--int8", "--json", str(j)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "weight streaming vs a plain read" in out and "% of the reference" in out
+    assert "w8 bundle (same models)" in out and "int8 bundle (same models)" in out
+    assert "goals, w8 bundle" in out and "goals, float32 bundle" in out
+    fig = json.loads(j.read_text())
+    assert fig["memory_bandwidth_ref_gbps"] > 0 and fig["weights_bytes"] > 0
+    ws = fig["weight_streaming"]
+    assert set(ws) >= {"cpp", "onnxruntime_python", "torch", "cpp_w8", "cpp_int8"}
+    assert all(v["gbps"] > 0 and v["fraction_of_ref"] > 0 for v in ws.values())
+    for k in ("w8", "int8"):
+        q = fig["quantized"][k]
+        assert q["hop_p50_ms"] > 0 and q["weights_bytes"] < fig["weights_bytes"] / 2, k  # 8-bit heads
+        assert q["angle_dev_vs_fp32_max_deg"] >= 0 and set(q["goals_met"]) >= {"p50 <= 1.0 ms", "p99 <= 1.5 ms"}
+    assert fig["int8"] == fig["quantized"]["int8"]  # the first JSON layout is kept
+
+
+def test_bench_runtime_quantize_refuses_a_bundle(capsys):
+    assert main(["bench", "runtime", "--bundle", str(DATA / "decoupled"), "--quantize", "w8"]) == 2
+    assert "gaitcast export --quantize" in capsys.readouterr().err

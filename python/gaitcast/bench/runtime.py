@@ -9,6 +9,7 @@ initialised: latency does not depend on the weights. `--bundle` measures an expo
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from gaitcast.bench._common import add_json_arg, pin_one_core, write_json
 
@@ -24,11 +25,12 @@ def register(sub) -> None:
     p.add_argument("--fs", type=float, default=1200.0, help="sampling rate, Hz (window = 1 s = fs samples)")
     p.add_argument("--bundle", help="measure this bundle instead of the generated 8 x 1200 models")
     p.add_argument("--run", help="measure a trained run (exported here) instead of random weights")
-    p.add_argument("--data", help="a recording (dataset) to feed; with --int8 its knee angle gives the "
-                                  "accuracy cost (RMSE of float32 vs int8 against the true angle)")
+    p.add_argument("--data", help="a recording (dataset) to feed; with --run and --quantize its knee angle gives "
+                                  "the accuracy cost (RMSE of float32 vs quantised against the true angle)")
     p.add_argument("--recording", help="SUBJECT/TRIAL in --data (default: the first)")
-    p.add_argument("--int8", action="store_true",
-                   help="also export an int8-quantised bundle of the same models and measure it side by side")
+    p.add_argument("--quantize", nargs="+", choices=("int8", "w8"), default=[], metavar="KIND",
+                   help="also export quantised bundles (w8, int8) of the same models and measure them side by side")
+    p.add_argument("--int8", action="store_true", help="same as --quantize int8")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -39,7 +41,7 @@ def _pct(a, q):
     return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
 
 
-def _make_bundle(tmp, C: int, fs: float, raw, int8: bool = False):
+def _make_bundle(tmp, C: int, fs: float, raw, quantize: str = "none"):
     import numpy as np
     import torch
 
@@ -62,7 +64,7 @@ def _make_bundle(tmp, C: int, fs: float, raw, int8: bool = False):
     export_models(tmp, model=model, timing=timing, channels=names, fs=fs, window_length=L, stride=S, horizon=S,
                   design=design, mean=mean, std=std, decoupled=True,
                   activation_filter=True, mask=mask, provenance={"run": "bench: random init"}, overwrite=True,
-                  int8=int8)
+                  quantize=quantize)
     return model, timing
 
 
@@ -78,6 +80,28 @@ def _raw(C: int, fs: float, seconds: float = 30.0):
     except Exception:  # any channel count: band-limited noise bursts are as costly to process
         rng = np.random.default_rng(0)
         return (rng.standard_normal((int(seconds * fs), C)) * 1e-5).astype(np.float32)
+
+
+def stream_read_gbps(nbytes: int, seconds: float = 0.4) -> float:
+    """Memory-bandwidth reference: one core reading a float32 buffer of `nbytes` (the bundle's
+    weights) over and over (numpy's SIMD max: one pass, nothing written), median pass, GB/s. Same
+    size as the weights, so it streams from the same cache level or memory as a hop does."""
+    import numpy as np
+
+    a = np.random.default_rng(0).standard_normal(max(nbytes // 4, 1024)).astype(np.float32)
+    a.max()
+    ts, end = [], time.perf_counter() + seconds
+    while time.perf_counter() < end or len(ts) < 5:
+        t0 = time.perf_counter_ns()
+        a.max()
+        ts.append(time.perf_counter_ns() - t0)
+    return a.nbytes / float(np.median(ts))
+
+
+def _weights(bundle) -> int:
+    from gaitcast.quantize import weight_bytes
+
+    return sum(weight_bytes(f) for f in (Path(bundle) / "timing.onnx", Path(bundle) / "model.onnx") if f.is_file())
 
 
 def _python_hops(man, raw, run_timing, run_model, hops: int):
@@ -149,6 +173,10 @@ def run(args) -> int:
     from gaitcast.errors import ConfigError
     if args.hops < 1 or args.ref_hops < 1:
         raise ConfigError("--hops and --ref-hops must be >= 1")
+    kinds = list(dict.fromkeys((["int8"] if args.int8 else []) + list(args.quantize)))
+    if kinds and args.bundle:
+        raise ConfigError("--quantize needs the models (--run or the generated ones), not --bundle; "
+                          "export a quantised bundle with gaitcast export --quantize and pass it as --bundle")
     pin_one_core()
     tmp = tempfile.TemporaryDirectory(prefix="gaitcast-bench-")
     model = timing = None
@@ -167,16 +195,16 @@ def run(args) -> int:
         bundle = Path(tmp.name) / "bundle"
         print(f"bench runtime: exporting {args.run} ...", flush=True)
         export_run(args.run, bundle)
-        if args.int8:
-            export_run(args.run, Path(tmp.name) / "int8", int8=True)
+        for k in kinds:
+            export_run(args.run, Path(tmp.name) / k, quantize=k)
         timing, model = load_run(args.run).export_modules()
     else:
         bundle = Path(tmp.name) / "bundle"
         print(f"bench runtime: exporting randomly initialised {args.channels} x {int(round(args.fs))} models ...", flush=True)
         raw = _raw(args.channels, args.fs)
         model, timing = _make_bundle(bundle, args.channels, args.fs, raw)
-        if args.int8:
-            _make_bundle(Path(tmp.name) / "int8", args.channels, args.fs, raw, int8=True)
+        for k in kinds:
+            _make_bundle(Path(tmp.name) / k, args.channels, args.fs, raw, quantize=k)
     man = json.loads((bundle / "manifest.json").read_text())
     C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
     if rec is not None:
@@ -186,6 +214,8 @@ def run(args) -> int:
     elif args.bundle or args.run:
         raw = _raw(C, float(man["fs_hz"]))
 
+    wbytes = _weights(bundle)
+    bw_before = stream_read_gbps(wbytes)
     recs, call_ns = _cpp_hops(bundle, raw, args.hops)
     cpp = {s: recs[f"{s}_ns"] / 1e6 for s in STAGES}
     rt = None
@@ -248,40 +278,72 @@ def run(args) -> int:
     else:
         figures.update(torch_hop_p50_ms=None, speedup_vs_torch=None)
         print("PyTorch eager: not measured (--bundle holds no torch modules)")
-    if args.int8 and (Path(tmp.name) / "int8").is_dir():
+    bw_after = stream_read_gbps(wbytes)
+    bw = (bw_before + bw_after) / 2
+    figures.update(memory_bandwidth_ref_gbps=bw, memory_bandwidth_ref_before_after_gbps=[bw_before, bw_after],
+                   weights_bytes=wbytes)
+    models50 = _pct(cpp["timing"], 50) + _pct(cpp["model"], 50)
+    engines = [("C++ runtime, float32 (timing + model stages)", "cpp", wbytes, models50)]
+    engines.append(("onnxruntime from Python, float32 (whole hop)", "onnxruntime_python", wbytes, ort50))
+    if torch_ns is not None:
+        engines.append(("PyTorch eager, float32 (whole hop)", "torch", wbytes, figures["torch_hop_p50_ms"]))
+    quant = {}
+    for k in kinds:
         from gaitcast.predict import runtime_predict
 
-        q, _ = _cpp_hops(Path(tmp.name) / "int8", raw, args.hops)
+        qb = Path(tmp.name) / k
+        q, _ = _cpp_hops(qb, raw, args.hops)
         q50, q99, qmax = (_pct(q["total_ns"] / 1e6, p) for p in (50, 99, 100))
         qc50 = _pct(q["cpu_ns"] / 1e6, 50)
-        a32 = runtime_predict(bundle, raw)["raw_angle_deg"]
-        a8 = runtime_predict(Path(tmp.name) / "int8", raw)["raw_angle_deg"]
-        dev = np.abs(a8.astype(float) - a32)
-        figures["int8"] = {"hop_p50_ms": q50, "hop_p99_ms": q99, "hop_max_ms": qmax, "gain_p50": hop50 / q50,
-                           "hop_cpu_p50_ms": qc50, "gain_cpu_p50": c50 / qc50,
-                           "angle_dev_vs_fp32_max_deg": float(dev.max()), "angle_dev_vs_fp32_mean_deg": float(dev.mean())}
-        print(f"int8 bundle (same models): hop p50 {q50:.3f} ms, p99 {q99:.3f} ms, max {qmax:.3f} ms -> "
-              f"{hop50 / q50:.2f}x the float32 runtime at p50 (CPU time p50 {qc50:.3f} ms, {c50 / qc50:.2f}x); angle deviation from float32 over the recording: "
-              f"max {dev.max():.3f} deg, mean {dev.mean():.3f} deg"
+        a32 = runtime_predict(bundle, raw)["raw_angle_deg"].astype(float)
+        aq = runtime_predict(qb, raw)["raw_angle_deg"].astype(float)
+        dev = np.abs(aq - a32)
+        qw = _weights(qb)
+        quant[k] = {"hop_p50_ms": q50, "hop_p99_ms": q99, "hop_max_ms": qmax, "gain_p50": hop50 / q50,
+                    "hop_cpu_p50_ms": qc50, "gain_cpu_p50": c50 / qc50, "weights_bytes": qw,
+                    "stages_p50_ms": {s_: _pct(q[f"{s_}_ns"] / 1e6, 50) for s_ in STAGES},
+                    "angle_dev_vs_fp32_max_deg": float(dev.max()), "angle_dev_vs_fp32_mean_deg": float(dev.mean()),
+                    "goals_met": {"p50 <= 1.0 ms": bool(q50 <= 1.0), "p99 <= 1.5 ms": bool(q99 <= 1.5)}}
+        engines.append((f"C++ runtime, {k} (timing + model stages)", f"cpp_{k}", qw,
+                        _pct(q["timing_ns"] / 1e6, 50) + _pct(q["model_ns"] / 1e6, 50)))
+        print(f"{k} bundle (same models): hop p50 {q50:.3f} ms, p99 {q99:.3f} ms, max {qmax:.3f} ms -> "
+              f"{hop50 / q50:.2f}x the float32 runtime at p50 (CPU time p50 {qc50:.3f} ms, {c50 / qc50:.2f}x); "
+              f"timing {quant[k]['stages_p50_ms']['timing']:.3f} ms, model {quant[k]['stages_p50_ms']['model']:.3f} ms; "
+              f"angle deviation from float32 over the recording: max {dev.max():.3f} deg, mean {dev.mean():.3f} deg"
               + ("" if args.run else " (random weights: not an accuracy figure)"))
         if rec is not None and args.run:
-            p32 = runtime_predict(bundle, raw)
-            t = (p32["sample_index"] + man["window"]["horizon"]) / float(man["fs_hz"])
-            truth = np.interp(t, np.arange(len(rec.angle)) / rec.angle_fs, rec.angle)
-            ok = t <= (len(rec.angle) - 1) / rec.angle_fs
-            r32 = float(np.sqrt(np.mean((a32[ok] - truth[ok]) ** 2)))
-            r8 = float(np.sqrt(np.mean((a8[ok] - truth[ok]) ** 2)))
-            figures["int8"].update(rmse_fp32_deg=r32, rmse_int8_deg=r8, delta_rmse_deg=r8 - r32,
-                                   test=f"{rec.subject}/{rec.trial}", predictions=int(ok.sum()))
-            print(f"accuracy on {rec.subject}/{rec.trial} ({int(ok.sum())} predictions, raw model angle vs the "
-                  f"true angle {man['window']['horizon']} samples ahead): RMSE float32 {r32:.3f} deg, int8 {r8:.3f} deg, "
-                  f"dRMSE {r8 - r32:+.3f} deg")
+            from gaitcast.quantize import accuracy_cost
+
+            acc = accuracy_cost(bundle, qb, rec)
+            quant[k]["accuracy"] = acc
+            print(f"  accuracy on {acc['test']} ({acc['predictions']} predictions, raw model angle vs the true angle "
+                  f"{man['window']['horizon']} samples ahead): RMSE float32 {acc['rmse_fp32_deg']:.3f} deg, "
+                  f"{k} {acc['rmse_quantized_deg']:.3f} deg, dRMSE {acc['delta_rmse_deg']:+.4f} deg")
+    if quant:
+        figures["quantized"] = quant
+        if "int8" in quant:  # the first JSON layout
+            figures["int8"] = quant["int8"]
+    print(f"\nweight streaming vs a plain read of a {wbytes / 1e6:.1f} MB buffer on this core: "
+          f"{bw:.1f} GB/s (before {bw_before:.1f}, after {bw_after:.1f})")
+    figures["weight_streaming"] = {}
+    for label, key, nb, ms in engines:
+        gbps = nb / (ms * 1e6)
+        figures["weight_streaming"][key] = {"gbps": gbps, "fraction_of_ref": gbps / bw, "weights_bytes": nb,
+                                            "time_ms": ms}
+        print(f"  {label}: {nb / 1e6:.1f} MB in {ms:.3f} ms = {gbps:.1f} GB/s ({100 * gbps / bw:.0f} % of the reference)")
     print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     goals = [("p50 <= 1.0 ms", hop50 <= 1.0), ("p99 <= 1.5 ms", hop99 <= 1.5)]
     if figures["speedup_vs_torch"] is not None:
         goals.append(("speedup vs torch >= 2.5x", figures["speedup_vs_torch"] >= 2.5))
     figures["goals_met"] = {g: bool(ok) for g, ok in goals}
-    print("goals: " + ", ".join(f"{g}: {'met' if ok else 'NOT met'}" for g, ok in goals))
+    print("goals, float32 bundle: " + ", ".join(f"{g}: {'met' if ok else 'NOT met'}" for g, ok in goals))
+    for k, q in quant.items():
+        qg = dict(q["goals_met"])
+        if figures.get("torch_hop_p50_ms"):
+            q["speedup_vs_torch"] = figures["torch_hop_p50_ms"] / q["hop_p50_ms"]
+            qg["speedup vs torch >= 2.5x"] = bool(q["speedup_vs_torch"] >= 2.5)
+            q["goals_met"] = qg
+        print(f"goals, {k} bundle: " + ", ".join(f"{g}: {'met' if ok else 'NOT met'}" for g, ok in qg.items()))
     write_json(args.json, figures)
     tmp.cleanup()
     return 0
