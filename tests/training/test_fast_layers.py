@@ -13,8 +13,7 @@ from gaitcast.training.models.proposed import GaitModel  # noqa: E402
 
 @pytest.mark.parametrize("fi,fo,k,p,T,slope", [(1, 16, 6, 5, 120, 0.2), (16, 16, 5, 5, 59, 0.2),
                                               (3, 4, 2, 3, 50, None)])
-def test_convpool_equals_conv1d_maxpool_outputs_and_gradients(fi, fo, k, p, T, slope, monkeypatch):
-    monkeypatch.setattr(layers, "_CHUNK_FLOATS", 997)  # many ragged chunks
+def test_convpool_equals_conv1d_maxpool_outputs_and_gradients(fi, fo, k, p, T, slope):
     torch.manual_seed(0)
     m = ConvPool(fi, fo, k, p, slope).double()
     x = torch.randn(7, T, fi, dtype=torch.float64, requires_grad=True)

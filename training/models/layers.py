@@ -19,6 +19,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from gaitcast._core import train as _kernels
+
 
 class SpatialConv(nn.Module):
     """Channel mixing across electrodes: (B, C, L) -> (B, C', L), one (C', C) matrix product."""
@@ -59,103 +61,34 @@ class _one_thread:
             torch.set_num_threads(self.n)
 
 
-def _overlap_add(blocks, P: int, T: int, out=None):
-    """(n, J, Fi, M) per-window gradients -> (n, T, Fi): window j tap m adds to sample j*P + m.
-    Writes into `out` (n, T, Fi) when given."""
-    n, J, Fi, M = blocks.shape
-    Q = -(-M // P)
-    b = F.pad(blocks, (0, Q * P - M)).view(n, J, Fi, Q, P).permute(0, 1, 3, 4, 2)  # (n, J, Q, P, Fi)
-    if out is None:
-        out = blocks.new_empty(n, T, Fi)
-    covered = min(T, (J + Q - 1) * P)
-    if covered == (J + Q - 1) * P:
-        acc = out[:, :covered]
-    else:
-        acc = blocks.new_empty(n, (J + Q - 1) * P, Fi)
-    v = acc.view(n, J + Q - 1, P, Fi)
-    v[:, :J].copy_(b[:, :, 0])
-    v[:, J:].zero_()
-    for q in range(1, Q):
-        v[:, q:q + J] += b[:, :, q]
-    if acc.data_ptr() != out.data_ptr():
-        out[:, :covered].copy_(acc[:, :covered])
-    if covered < T:
-        out[:, covered:].zero_()
-    return out
-
-
-def _phase_max(z, out=None):
-    """(rows, P, F) -> (rows, F) max over P: chained elementwise maximum (much faster here than
-    max/amax over a middle dimension)."""
-    v = torch.maximum(z[:, 0], z[:, 1], out=out)
-    for r in range(2, z.shape[1]):
-        torch.maximum(v, z[:, r], out=v)
-    return v
-
-
-def _phase_max_grad(z, v, g):
-    """Gradient of v = max_r z[:, r] given dL/dv = g: g where z[:, r] == v, else 0. Float arithmetic
-    only (1 - sign(v - z)) because this torch build's comparison ops are ~10x slower than float ops."""
-    out = torch.empty_like(z)
-    for r in range(z.shape[1]):
-        d = out[:, r]
-        torch.sub(v, z[:, r], out=d)
-        torch.sign(d, out=d)
-        d.sub_(1).neg_().mul_(g)
-    return out
-
-
 class _ConvPoolFn(torch.autograd.Function):
-    """Fused polyphase conv + max-pool, chunked over rows so that the pre-pool tensor (P times the
-    output) only ever exists one cache-sized chunk at a time; backward recomputes it per chunk."""
+    """Fused conv + max-pool + bias + LeakyReLU in one C++ pass (gaitcast._core.train): each pooled
+    output's P phases are accumulated in registers, so the P-times larger pre-pool tensor never
+    exists; the max's phase is saved (one byte per output) and backward routes the gradient through
+    it without recomputing the conv."""
 
     @staticmethod
-    def forward(ctx, x, w, bias, P: int, M: int, J: int, slope):
+    def forward(ctx, x, w, bias, P: int, J: int, slope):
         N, T, Fi = x.shape
-        Fo = bias.shape[0]
+        Fo = w.shape[0]
         out = x.new_empty(N, J, Fo)
-        vmax = x.new_empty(N, J, Fo)  # pooled pre-activation without bias, saved for backward
-        step = _chunk_rows(J * P * Fo)
-        with _one_thread():
-            for n0 in range(0, N, step):
-                n1 = min(N, n0 + step)
-                win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape((n1 - n0) * J, Fi * M)
-                v = _phase_max((win @ w).view(-1, P, Fo), out=vmax[n0:n1].view(-1, Fo))
-                o = torch.add(v, bias, out=out[n0:n1].view(-1, Fo))
-                if slope is not None:
-                    F.leaky_relu_(o, slope)
-        ctx.save_for_backward(x, w, vmax, bias)
-        ctx.P, ctx.M, ctx.J, ctx.slope = P, M, J, slope
+        arg = torch.empty(N, J, Fo, dtype=torch.uint8)
+        _kernels.conv_pool_forward(x.numpy(), w.detach().numpy(), bias.detach().numpy(), out.numpy(),
+                                   arg.numpy(), J, P, slope)
+        ctx.save_for_backward(x, w, out, arg)
+        ctx.P, ctx.slope = P, slope
         return out
 
     @staticmethod
     def backward(ctx, g):
-        x, w, vmax, bias = ctx.saved_tensors
-        P, M, J, slope = ctx.P, ctx.M, ctx.J, ctx.slope
-        N, T, Fi = x.shape
-        Fo = g.shape[-1]
+        x, w, out, arg = ctx.saved_tensors
         g = g.contiguous()
-        need_x = ctx.needs_input_grad[0]
-        dw = torch.zeros_like(w)
-        db = torch.zeros_like(bias)
-        dx = torch.empty_like(x) if need_x else None
-        wt = w.T
-        step = _chunk_rows(J * P * Fo)
-        with _one_thread():
-            for n0 in range(0, N, step):
-                n1 = min(N, n0 + step)
-                n = n1 - n0
-                vm = vmax[n0:n1].view(-1, Fo)
-                gv = g[n0:n1].view(-1, Fo)
-                if slope is not None:  # through LeakyReLU, at the pre-activation max + bias
-                    gv = torch.ops.aten.leaky_relu_backward(gv, vm + bias, slope, False)
-                db += gv.sum(dim=0)
-                win = x[n0:n1, : (J - 1) * P + M].unfold(1, M, P).reshape(n * J, Fi * M)
-                gz = _phase_max_grad((win @ w).view(-1, P, Fo), vm, gv).view(n * J, P * Fo)
-                dw.addmm_(win.T, gz)
-                if need_x:
-                    _overlap_add((gz @ wt).view(n, J, Fi, M), P, T, out=dx[n0:n1])
-        return dx, dw, db, None, None, None, None
+        dx = torch.empty_like(x) if ctx.needs_input_grad[0] else None
+        dw, db = torch.empty_like(w), torch.empty(w.shape[0], dtype=w.dtype)
+        _kernels.conv_pool_backward(x.numpy(), w.detach().numpy(), out.numpy(), arg.numpy(), g.numpy(),
+                                    None if dx is None else dx.numpy(), dw.numpy(), db.numpy(), ctx.P,
+                                    ctx.slope)
+        return dx, dw, db, None, None, None
 
 
 class ConvPool(nn.Module):
@@ -186,15 +119,18 @@ class ConvPool(nn.Module):
 
     def forward(self, x):  # (N, T, F_in) -> (N, J, F_out)
         N, T, Fi = x.shape
-        P, M = self.pool, self.pool + self.kernel - 1
+        P, K = self.pool, self.kernel
         J = self.out_length(T)
         if torch.jit.is_tracing() or torch.onnx.is_in_onnx_export():
-            # export path: plain ops (ONNX has no custom autograd functions)
+            # export path: plain ops (ONNX has no custom autograd functions), as one polyphase GEMM
+            M = P + K - 1
             win = x[:, : (J - 1) * P + M].unfold(1, M, P).reshape(N * J, Fi * M)
             z = (win @ self.polyphase_weight()).view(N * J, P, -1)        # (N*J, P, F_out)
             y = (z.amax(dim=1) + self.bias).view(N, J, -1)
             return F.leaky_relu(y, self.slope) if self.slope is not None else y
-        return _ConvPoolFn.apply(x.contiguous(), self.polyphase_weight(), self.bias, P, M, J, self.slope)
+        if J < 1:
+            raise ValueError(f"ConvPool: input of {T} samples is shorter than kernel {K} + pool {P} - 1")
+        return _ConvPoolFn.apply(x.contiguous(), self.weight, self.bias, P, J, self.slope)
 
 
 class _UpConvFn(torch.autograd.Function):

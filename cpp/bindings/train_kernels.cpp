@@ -1,0 +1,161 @@
+// gaitcast._core.train: the fused conv + max-pool training kernels (conv_pool_kernels.hpp) on
+// C-contiguous float32/float64 buffers that the caller allocates (torch tensors via .numpy()).
+// The fast paths are AVX-512 only and picked at run time (the generic loops run anywhere).
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include <cstdint>
+#include <string>
+#include <type_traits>
+
+#include "conv_pool_kernels.hpp"
+
+namespace py = pybind11;
+using gaitcast::train::ConvPoolShape;
+
+namespace {
+
+#define GC_AVX512 __attribute__((target("avx512f,avx512vl,avx512bw,avx512dq,avx2,fma")))
+
+bool has_avx512() {
+  static const bool yes = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+                          __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq");
+  return yes;
+}
+
+using gaitcast::train::conv_pool_backward_narrow_fast;
+using gaitcast::train::conv_pool_backward_wide_fast;
+using gaitcast::train::conv_pool_forward_fast;
+
+// The two Table I layers (conv 6 on 1 feature, conv 5 on 16; pool 5; 16 filters) in float32 on
+// AVX-512 take the fast paths; everything else (other shapes, float64, older CPUs) the generic loops.
+enum class Path { generic, conv1, conv2 };
+Path path_of(const ConvPoolShape& s, bool f32, bool generic) {
+  if (generic || !f32 || !has_avx512() || s.p != 5 || s.fo != 16) return Path::generic;
+  if (s.k == 6 && s.fi == 1) return Path::conv1;
+  if (s.k == 5 && s.fi == 16) return Path::conv2;
+  return Path::generic;
+}
+
+GC_AVX512 void fwd_fast(Path p, const float* x, const float* w, const float* b, float* out, std::uint8_t* arg,
+                        const ConvPoolShape& s, bool hs, float sl) {
+  if (p == Path::conv1) conv_pool_forward_fast<5, 6, 1>(x, w, b, out, arg, s, hs, sl);
+  else conv_pool_forward_fast<5, 5, 16>(x, w, b, out, arg, s, hs, sl);
+}
+GC_AVX512 void bwd_fast(Path p, const float* x, const float* w, const float* out, const std::uint8_t* arg,
+                        const float* g, float* dx, float* dw, float* db, const ConvPoolShape& s, bool hs, float sl) {
+  if (p == Path::conv1) conv_pool_backward_narrow_fast<5, 6>(x, w, out, arg, g, dx, dw, db, s, hs, sl);
+  else conv_pool_backward_wide_fast<5, 5>(x, w, out, arg, g, dx, dw, db, s, hs, sl);
+}
+template <class T>
+void fwd_generic(const T* x, const T* w, const T* b, T* out, std::uint8_t* arg, const ConvPoolShape& s, bool hs,
+                 T sl) {
+  gaitcast::train::conv_pool_forward_generic<T, 0, 0, 0, 0>(x, w, b, out, arg, s, hs, sl);
+}
+template <class T>
+void bwd_generic(const T* x, const T* w, const T* out, const std::uint8_t* arg, const T* g, T* dx, T* dw, T* db,
+                 const ConvPoolShape& s, bool hs, T sl) {
+  if (s.fi >= 8) gaitcast::train::conv_pool_backward_wide_generic<T, 0, 0, 0, 0>(x, w, out, arg, g, dx, dw, db, s, hs, sl);
+  else gaitcast::train::conv_pool_backward_narrow_generic<T, 0, 0, 0, 0>(x, w, out, arg, g, dx, dw, db, s, hs, sl);
+}
+
+// Checks one buffer: dtype, C-contiguity, writability and exact shape, naming the argument.
+template <class E>
+E* buffer(const py::array& a, const char* what, std::initializer_list<long> shape, bool write) {
+  if (!a.dtype().is(py::dtype::of<E>()))
+    throw py::type_error(std::string("conv_pool: ") + what + " must have dtype " +
+                         std::string(py::str(py::dtype::of<E>())) + ", got " + std::string(py::str(a.dtype())));
+  if (!(a.flags() & py::array::c_style))
+    throw py::value_error(std::string("conv_pool: ") + what + " must be C-contiguous (call .contiguous())");
+  if (write && !a.writeable()) throw py::value_error(std::string("conv_pool: ") + what + " must be writeable");
+  std::string want = "(", got = "(";
+  bool ok = a.ndim() == static_cast<py::ssize_t>(shape.size());
+  int d = 0;
+  for (long v : shape) {
+    want += std::to_string(v) + (d + 1 < static_cast<int>(shape.size()) ? ", " : ")");
+    if (ok && a.shape(d) != v) ok = false;
+    ++d;
+  }
+  for (py::ssize_t i = 0; i < a.ndim(); ++i) got += std::to_string(a.shape(i)) + (i + 1 < a.ndim() ? ", " : ")");
+  if (!ok) throw py::value_error(std::string("conv_pool: ") + what + " must have shape " + want + ", got " + got);
+  return static_cast<E*>(const_cast<void*>(a.data()));
+}
+
+ConvPoolShape shape_of(const py::array& x, const py::array& w, long j, int p) {
+  if (x.ndim() != 3) throw py::value_error("conv_pool: x must be (N, T, F_in)");
+  if (w.ndim() != 3) throw py::value_error("conv_pool: weight must be (F_out, F_in, K)");
+  ConvPoolShape s{x.shape(0), x.shape(1), j, static_cast<int>(x.shape(2)), static_cast<int>(w.shape(0)),
+                  static_cast<int>(w.shape(2)), p};
+  if (s.p < 1 || s.p > gaitcast::train::kMaxPool || s.k < 1 || s.k > gaitcast::train::kMaxKernel ||
+      s.fi > gaitcast::train::kMaxFeatures || s.fo > gaitcast::train::kMaxFeatures || w.shape(1) != s.fi)
+    throw py::value_error("conv_pool: pool must be 1-16, kernel 1-32, features <= 64, weight (F_out, F_in, K)");
+  if (j < 0 || (j > 0 && (j - 1) * p + p + s.k - 1 > s.t))
+    throw py::value_error("conv_pool: J pooled outputs need (J - 1) * P + P + K - 1 <= T input samples");
+  return s;
+}
+
+template <class T>
+void forward_t(const py::array& x, const py::array& w, const py::array& b, const py::array& out,
+               const py::array& arg, long j, int p, py::object slope, bool generic) {
+  const ConvPoolShape s = shape_of(x, w, j, p);
+  const T* xp = buffer<T>(x, "x", {s.n, s.t, s.fi}, false);
+  const T* wp = buffer<T>(w, "weight", {s.fo, s.fi, s.k}, false);
+  const T* bp = buffer<T>(b, "bias", {s.fo}, false);
+  T* op = buffer<T>(out, "out", {s.n, s.j, s.fo}, true);
+  auto* ap = buffer<std::uint8_t>(arg, "arg", {s.n, s.j, s.fo}, true);
+  const bool hs = !slope.is_none();
+  const T sl = hs ? slope.cast<T>() : T(0);
+  const Path path = path_of(s, std::is_same_v<T, float>, generic);
+  py::gil_scoped_release release;
+  if constexpr (std::is_same_v<T, float>)
+    if (path != Path::generic) return fwd_fast(path, xp, wp, bp, op, ap, s, hs, sl);
+  fwd_generic<T>(xp, wp, bp, op, ap, s, hs, sl);
+}
+
+template <class T>
+void backward_t(const py::array& x, const py::array& w, const py::array& out, const py::array& arg,
+                const py::array& g, py::object dx, const py::array& dw, const py::array& db, int p,
+                py::object slope, bool generic) {
+  const ConvPoolShape s = shape_of(x, w, out.ndim() == 3 ? out.shape(1) : -1, p);
+  const T* xp = buffer<T>(x, "x", {s.n, s.t, s.fi}, false);
+  const T* wp = buffer<T>(w, "weight", {s.fo, s.fi, s.k}, false);
+  const T* op = buffer<T>(out, "out", {s.n, s.j, s.fo}, false);
+  const auto* ap = buffer<std::uint8_t>(arg, "arg", {s.n, s.j, s.fo}, false);
+  const T* gp = buffer<T>(g, "grad", {s.n, s.j, s.fo}, false);
+  T* dxp = dx.is_none() ? nullptr : buffer<T>(dx.cast<py::array>(), "dx", {s.n, s.t, s.fi}, true);
+  T* dwp = buffer<T>(dw, "dw", {s.fo, s.fi, s.k}, true);
+  T* dbp = buffer<T>(db, "db", {s.fo}, true);
+  const bool hs = !slope.is_none();
+  const T sl = hs ? slope.cast<T>() : T(0);
+  const Path path = path_of(s, std::is_same_v<T, float>, generic);
+  py::gil_scoped_release release;
+  if constexpr (std::is_same_v<T, float>)
+    if (path != Path::generic) return bwd_fast(path, xp, wp, op, ap, gp, dxp, dwp, dbp, s, hs, sl);
+  bwd_generic<T>(xp, wp, op, ap, gp, dxp, dwp, dbp, s, hs, sl);
+}
+
+bool is_f64(const py::array& x) { return x.dtype().is(py::dtype::of<double>()); }
+
+}  // namespace
+
+void bind_train(py::module_& m) {
+  m.def("conv_pool_forward",
+        [](const py::array& x, const py::array& w, const py::array& b, const py::array& out, const py::array& arg,
+           long j, int p, py::object slope, bool generic) {
+          if (is_f64(x)) forward_t<double>(x, w, b, out, arg, j, p, slope, generic);
+          else forward_t<float>(x, w, b, out, arg, j, p, slope, generic);
+        },
+        py::arg("x"), py::arg("weight"), py::arg("bias"), py::arg("out"), py::arg("arg"), py::arg("pooled"),
+        py::arg("pool"), py::arg("slope"), py::arg("generic") = false,
+        "Fused conv (weight (F_out, F_in, K), no padding) + max-pool (P) + bias + LeakyReLU(slope or None) on "
+        "channels-last x (N, T, F_in): fills out (N, J, F_out) and arg (uint8, the max's phase); generic=True skips the AVX-512 fast paths (tests)");
+  m.def("conv_pool_backward",
+        [](const py::array& x, const py::array& w, const py::array& out, const py::array& arg, const py::array& g,
+           py::object dx, const py::array& dw, const py::array& db, int p, py::object slope, bool generic) {
+          if (is_f64(x)) backward_t<double>(x, w, out, arg, g, dx, dw, db, p, slope, generic);
+          else backward_t<float>(x, w, out, arg, g, dx, dw, db, p, slope, generic);
+        },
+        py::arg("x"), py::arg("weight"), py::arg("out"), py::arg("arg"), py::arg("grad"), py::arg("dx"),
+        py::arg("dw"), py::arg("db"), py::arg("pool"), py::arg("slope"), py::arg("generic") = false,
+        "Backward of conv_pool_forward: fills dx (or None), dw and db from grad = dL/dout");
+}

@@ -1,0 +1,96 @@
+"""gaitcast._core.train: the C++ conv + max-pool kernels against torch, fast paths against generic."""
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+import torch.nn.functional as F  # noqa: E402
+
+from gaitcast._core import train as K  # noqa: E402
+
+
+def _run(x, w, b, P, slope, g, generic):
+    N, T, Fi = x.shape
+    Fo, _, k = w.shape
+    J = (T - k + 1) // P
+    out, arg = torch.empty(N, J, Fo, dtype=x.dtype), torch.empty(N, J, Fo, dtype=torch.uint8)
+    K.conv_pool_forward(x.numpy(), w.numpy(), b.numpy(), out.numpy(), arg.numpy(), J, P, slope, generic)
+    dx, dw, db = torch.empty_like(x), torch.empty_like(w), torch.empty_like(b)
+    K.conv_pool_backward(x.numpy(), w.numpy(), out.numpy(), arg.numpy(), g.numpy(), dx.numpy(), dw.numpy(),
+                         db.numpy(), P, slope, generic)
+    return out, arg, dx, dw, db
+
+
+def _reference(x, w, b, P, slope, g):
+    x, w, b = (t.clone().requires_grad_(True) for t in (x, w, b))
+    z = F.conv1d(x.transpose(1, 2), w, b)
+    y, idx = F.max_pool1d(z, P, return_indices=True)
+    y = y.transpose(1, 2)
+    if slope is not None:
+        y = F.leaky_relu(y, slope)
+    (y * g).sum().backward()
+    phase = (idx - torch.arange(idx.shape[-1]) * P).transpose(1, 2)
+    return y.detach(), phase, x.grad, w.grad, b.grad
+
+
+@pytest.mark.parametrize("fi,k,T", [(1, 6, 1200), (16, 5, 239), (16, 5, 60)])  # the Table I layers (fast paths)
+def test_float32_fast_paths_match_generic_and_torch(fi, k, T):
+    gen = torch.Generator().manual_seed(fi)
+    x = torch.randn(9, T, fi, generator=gen)
+    w, b = torch.randn(16, fi, k, generator=gen) * 0.3, torch.randn(16, generator=gen)
+    J = (T - k + 1) // 5
+    g = torch.randn(9, J, 16, generator=gen)
+    fast = _run(x, w, b, 5, 0.2, g, False)
+    slow = _run(x, w, b, 5, 0.2, g, True)
+    ref = _reference(x, w, b, 5, 0.2, g)
+    assert torch.equal(fast[1], slow[1])
+    for a, s, r in zip(fast, slow, ref):
+        if a.dtype == torch.uint8:
+            assert (a.long() == r).float().mean() > 0.999  # phases: only float near-ties may differ
+            continue
+        scale = float(r.abs().max())
+        torch.testing.assert_close(a, s, rtol=0, atol=2e-6 * scale)
+        torch.testing.assert_close(a, r, rtol=0, atol=2e-5 * scale)
+
+
+def test_float64_generic_matches_torch_with_ragged_tail_and_no_activation():
+    gen = torch.Generator().manual_seed(5)
+    x = torch.randn(3, 50, 3, dtype=torch.float64, generator=gen)  # conv length 49 = 3 * 16 + 1: one pre-pool sample is dropped
+    w, b = torch.randn(4, 3, 2, dtype=torch.float64, generator=gen), torch.randn(4, dtype=torch.float64, generator=gen)
+    g = torch.randn(3, 16, 4, dtype=torch.float64, generator=gen)
+    out, arg, dx, dw, db = _run(x, w, b, 3, None, g, False)
+    ref = _reference(x, w, b, 3, None, g)
+    assert torch.equal(arg.long(), ref[1])
+    for a, r in zip((out, dx, dw, db), (ref[0], ref[2], ref[3], ref[4])):
+        torch.testing.assert_close(a, r, rtol=1e-12, atol=1e-12)
+    assert torch.all(dx[:, 49:] == 0)  # the sample no window reaches gets a zero gradient
+
+
+def test_kernels_are_deterministic():
+    gen = torch.Generator().manual_seed(7)
+    x, w, b = torch.randn(33, 239, 16, generator=gen), torch.randn(16, 16, 5, generator=gen), torch.randn(16)
+    g = torch.randn(33, 47, 16, generator=gen)
+    a, c = _run(x, w, b, 5, 0.2, g, False), _run(x, w, b, 5, 0.2, g, False)
+    assert all(torch.equal(u, v) for u, v in zip(a, c))
+
+
+def test_max_propagates_nan_like_torch():
+    x = torch.zeros(1, 10, 1)
+    x[0, 3, 0] = float("nan")
+    w, b = torch.ones(16, 1, 6), torch.zeros(16)
+    out, *_ = _run(x, w, b, 5, 0.2, torch.ones(1, 1, 16), False)
+    assert torch.isnan(out).all()
+
+
+def test_bad_buffers_are_named():
+    x = np.zeros((2, 20, 1), np.float32)
+    w, b = np.zeros((16, 1, 6), np.float32), np.zeros(16, np.float32)
+    out, arg = np.zeros((2, 3, 16), np.float32), np.zeros((2, 3, 16), np.uint8)
+    K.conv_pool_forward(x, w, b, out, arg, 3, 5, 0.2)
+    with pytest.raises(TypeError, match="bias must have dtype float32"):
+        K.conv_pool_forward(x, w, b.astype(np.float64), out, arg, 3, 5, 0.2)
+    with pytest.raises(ValueError, match=r"out must have shape \(2, 3, 16\), got \(2, 4, 16\)"):
+        K.conv_pool_forward(x, w, b, np.zeros((2, 4, 16), np.float32), arg, 3, 5, 0.2)
+    with pytest.raises(ValueError, match="x must be C-contiguous"):
+        K.conv_pool_forward(np.zeros((2, 40, 1), np.float32)[:, ::2], w, b, out, arg, 3, 5, 0.2)
+    with pytest.raises(ValueError, match="J pooled outputs need"):
+        K.conv_pool_forward(x, w, b, np.zeros((2, 4, 16), np.float32), np.zeros((2, 4, 16), np.uint8), 4, 5, 0.2)
