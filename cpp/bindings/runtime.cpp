@@ -198,6 +198,8 @@ void bind_runtime(py::module_& m) {
           },
           py::arg("block"), py::arg("first_counter") = py::none(), py::arg("first_time_s") = py::none())
       .def("reset", &Runtime::reset)
+      .def("seed_safety", &Runtime::seed_safety, py::arg("angle_deg"),
+           "Rate-limit the next safe angle from this measured joint angle (thread-safe)")
       .def("reset_histograms", &Runtime::reset_histograms)
       .def("histograms", [](const Runtime& r) { return stage_dict(r.histograms()); })
       .def("counters",

@@ -28,9 +28,21 @@ SafetyFilter::SafetyFilter(const SafetyLimits& limits, double dt_s) : limits_(li
 void SafetyFilter::reset() {
   last_ = std::clamp(limits_.hold_angle_deg, limits_.min_angle_deg, limits_.max_angle_deg);
   have_last_ = false;
+  seed_pending_.store(false, std::memory_order_relaxed);
+}
+
+void SafetyFilter::seed(double angle_deg) {
+  if (!std::isfinite(angle_deg))
+    throw std::invalid_argument("safety: seed angle must be finite, got " + std::to_string(angle_deg));
+  seed_.store(angle_deg, std::memory_order_relaxed);
+  seed_pending_.store(true, std::memory_order_release);
 }
 
 float SafetyFilter::apply(double angle, bool hold, std::uint32_t& f) {
+  if (seed_pending_.exchange(false, std::memory_order_acquire)) {
+    last_ = std::clamp(seed_.load(std::memory_order_relaxed), limits_.min_angle_deg, limits_.max_angle_deg);
+    have_last_ = true;  // a held output is the joint's own angle, the next one is rate limited
+  }
   if (!std::isfinite(angle)) {
     f |= flags::kNonFiniteOutput | flags::kHeld;
     return static_cast<float>(last_);
@@ -44,7 +56,8 @@ float SafetyFilter::apply(double angle, bool hold, std::uint32_t& f) {
     a = std::clamp(a, limits_.min_angle_deg, limits_.max_angle_deg);
     f |= flags::kClamped;
   }
-  // The first safe angle after start-up is not rate limited against the arbitrary hold angle.
+  // Unseeded, the first safe angle after start-up is not rate limited against the arbitrary hold
+  // angle; seed() gives it the joint's real angle to start from.
   if (max_step_ > 0 && have_last_) {
     if (a > last_ + max_step_) {
       a = last_ + max_step_;

@@ -145,6 +145,27 @@ TEST(Safety, ClampRateLimitHoldAndNonFinite) {
   EXPECT_THROW(SafetyFilter(lim, 0.0), std::invalid_argument);
 }
 
+TEST(Safety, SeedRateLimitsTheFirstAngleFromTheMeasuredOne) {
+  SafetyLimits lim{0.0, 60.0, 100.0, 5.0};  // 5 deg per output
+  SafetyFilter s(lim, 0.05);
+  s.seed(10.0);  // the joint is at 10 deg; the model says 50
+  std::uint32_t f = 0;
+  EXPECT_FLOAT_EQ(s.apply(50.0, false, f), 15.0f);
+  EXPECT_EQ(f, flags::kRateLimited);
+  f = 0;
+  EXPECT_FLOAT_EQ(s.apply(50.0, false, f), 20.0f);
+  s.seed(80.0);  // a re-enable: the joint moved (beyond the limit: clamped to 60)
+  f = 0;
+  EXPECT_FLOAT_EQ(s.apply(std::nan(""), false, f), 60.0f);  // held: the joint's own angle
+  f = 0;
+  EXPECT_FLOAT_EQ(s.apply(30.0, false, f), 55.0f);
+  s.seed(40.0);
+  s.reset();  // a reset drops a seed not yet used
+  f = 0;
+  EXPECT_FLOAT_EQ(s.apply(30.0, false, f), 30.0f);
+  EXPECT_THROW(s.seed(std::nan("")), std::invalid_argument);
+}
+
 TEST(SampleQuality, NonFiniteFlatSaturatedAndCleanRun) {
   QualityConfig q;
   q.fs_hz = 1000;

@@ -100,6 +100,11 @@ class Runtime:
         """Per stage (filter, timing, masking, model, safety, total): count, p50/p99/p999/max/mean ns."""
         return self._impl.histograms()
 
+    def seed_safety(self, angle_deg: float) -> None:
+        """The joint's measured angle (the device's, at ENABLE): the next safe angle is rate limited
+        from it instead of passing the first prediction through. Safe while a Loop runs."""
+        self._impl.seed_safety(float(angle_deg))
+
     def reset_histograms(self) -> None:
         self._impl.reset_histograms()
 

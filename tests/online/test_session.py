@@ -206,3 +206,27 @@ def test_device_fault_is_not_re_enabled_before_its_cooldown(tmp_path):
     c = log.columns
     after = c["t_ready_us"] > t_fault + 100_000
     assert after.any() and not np.any(c["action"][after] == "sent")
+
+
+@pytest.mark.parametrize("link", ["uart", "can"])
+def test_first_target_is_rate_limited_from_the_device_angle(tmp_path, link):
+    # The joint starts far from where the model puts it: the first target after ENABLE must start
+    # from the joint's measured angle, never jump (seeded from the ENABLE reply on CAN, from a probe
+    # target's TELEMETRY on UART).
+    start = 0.0   # the fixture model's first angles are about 60 deg, two rate steps away
+    s, log, dev, rt = _run(tmp_path, link, faults=["--start-angle", str(start)])
+    c = log.columns
+    sent = c["action"] == "sent"
+    order = np.argsort(c["t_written_us"][sent])
+    ang = c["angle_deg"][sent][order]
+    lim = rt.manifest["safety"]
+    step = lim["max_rate_deg_s"] * rt.stride / rt.fs
+    assert s["counters"].get("safety_seeded") == 1
+    ev = [e for e in log.meta["events"] if e["kind"] == "enabled"]
+    assert ev and abs(ev[0]["seed_deg"] - start) < 1.0
+    from gaitcast.runtime import FLAGS
+
+    assert abs(ang[0] - start) <= step + 1.0
+    # The model wanted more than a step away: the first target was rate limited from the joint.
+    assert int(c["flags"][sent][order][0]) & FLAGS["RATE_LIMITED"]
+    assert np.all(np.abs(np.diff(ang)) <= step + 1e-3)

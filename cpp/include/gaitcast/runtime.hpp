@@ -64,6 +64,9 @@ class Runtime {
 
   // Back to the state right after construction (filters, window, safety, quality, counters, stats).
   void reset();
+  // The joint's measured angle: the next safe angle is rate limited from it (thread-safe; the
+  // online session calls it at ENABLE while the loop runs).
+  void seed_safety(double angle_deg) { safety_.seed(angle_deg); }
 
   std::uint64_t samples_seen() const { return samples_seen_; }
   const RuntimeCounters& counters() const { return counters_; }

@@ -2,6 +2,7 @@
 // output never reaches the joint (the last safe angle is held and the prediction flagged).
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 
 namespace gaitcast {
@@ -24,12 +25,18 @@ class SafetyFilter {
   float apply(double angle_deg, bool hold, std::uint32_t& flags);
   double last_safe() const { return last_; }
   void reset();
+  // The joint's measured angle (e.g. the device's, at ENABLE): the next apply() rate-limits from it
+  // (clamped to the joint limits) instead of passing its first angle through. Safe to call from
+  // another thread while apply() runs: it is picked up at the start of the next apply().
+  void seed(double angle_deg);
 
  private:
   SafetyLimits limits_;
   double max_step_;
   double last_;
   bool have_last_ = false;
+  std::atomic<double> seed_{0.0};
+  std::atomic<bool> seed_pending_{false};
 };
 
 }  // namespace gaitcast

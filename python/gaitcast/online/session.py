@@ -104,6 +104,10 @@ class OnlineSession:
         self._status_wanted = False
         self._device_faults_seen = 0
         self.threads: dict[str, dict] = {}
+        self._probe_seqs: set[int] = set()
+        self._probe_done = threading.Event()
+        self._probe_angle = None
+        self._last_measured = None
 
     # ---- helpers -----------------------------------------------------------------------------
 
@@ -364,6 +368,11 @@ class OnlineSession:
         if kind == "telemetry":
             self._last_reply_us = r.t_host_us
             with self._lock:
+                if int(obj.seq) in self._probe_seqs:   # an angle probe at ENABLE (_device_angle)
+                    self._probe_seqs.discard(int(obj.seq))
+                    self._probe_angle = float(obj.angle_deg)
+                    self._probe_done.set()
+                    return
                 row = self._pending.pop(int(obj.seq), None)
                 if self.state == P.LOST:
                     self.state = P.SAFE if obj.state != 1 else P.RUN
@@ -373,6 +382,7 @@ class OnlineSession:
             else:
                 if obj.t_rx_us is not None:
                     row["t_rx_us"] = unwrap32(int(obj.t_rx_us), int(row["t_written_us"]))
+                self._last_measured = float(obj.angle_deg)
                 row.update(t_reply_us=r.t_host_us, measured_deg=float(obj.angle_deg),
                            measured_vel_dps=float(obj.velocity_dps), torque_nm=float(obj.torque_nm),
                            device_state=int(obj.state), device_faults=int(obj.faults))
@@ -428,6 +438,12 @@ class OnlineSession:
                        faults=",".join(names))
             self._backoff("the device refused ENABLE")
             return
+        seed = self._device_angle()
+        if seed is not None:
+            self.rt.seed_safety(seed[0])     # the next target is rate limited from the joint's angle
+            self.counters["safety_seeded"] += 1
+        else:
+            self.counters["safety_not_seeded"] += 1
         with self._lock:
             self.state = P.RUN
             self._last_angle = None          # the device starts from its measured angle
@@ -435,7 +451,8 @@ class OnlineSession:
             self._want_enable = False
             self._last_reply_us = max(self._last_reply_us, now_us())
         self.counters["enables"] += 1
-        self.event("enabled", reason=why)
+        self.event("enabled", reason=why, **({"seed_deg": round(seed[0], 2), "seed_from": seed[1]}
+                                             if seed is not None else {"seed_from": "none"}))
         if why != "session start":
             now = now_us()
             self._recoveries.append(now)
@@ -445,6 +462,40 @@ class OnlineSession:
                 self._recoveries.clear()
                 self._backoff(f"{self.policy.storm_recoveries} recoveries within "
                               f"{self.policy.storm_window_s:g} s")
+
+    def _device_angle(self, timeout_s: float = 0.03):
+        """(the joint's measured angle, where from) right after ENABLE, or None. CAN's ENTER reply
+        carries it. UART's STATUS does not: one probe target goes out (the device rate-limits it
+        from where the joint is, so in the ~1 ms until its TELEMETRY the joint moves at most
+        max_rate x 1 ms), then a target at the measured angle, which the device holds until the
+        first prediction."""
+        a = self.sink.angle_at_enable()
+        if a is not None:
+            return float(a), "enable reply"
+        if not self.sink.has_device:
+            return None
+        probe = self._last_measured if self._last_measured is not None else float(
+            self.rt.manifest["safety"].get("hold_angle_deg", 0.0))
+        self._probe_done.clear()
+        try:
+            with self._lock:   # the telemetry thread matches the reply only once the seq is known
+                seq, _ = self.sink.send(probe, 0.0, now_us() & 0xFFFFFFFF, _HELD)
+                self._probe_seqs.add(int(seq))
+        except Exception as exc:
+            self.event("angle_probe_failed", error=str(exc))
+            return None
+        self.counters["angle_probes"] += 1
+        if not self._probe_done.wait(timeout_s):
+            self.event("angle_probe_failed", error=f"no TELEMETRY within {timeout_s * 1000:g} ms")
+            return None
+        m = self._probe_angle
+        try:
+            with self._lock:
+                seq, _ = self.sink.send(m, 0.0, now_us() & 0xFFFFFFFF, _HELD)
+                self._probe_seqs.add(int(seq))
+        except Exception as exc:
+            self.event("angle_probe_failed", error=str(exc))
+        return m, "probe telemetry"
 
     def _policy_tick(self, now: int, stalled: bool) -> None:
         # A target missing for 1.5 periods is replaced by the last safe one (HOLD) well before

@@ -78,6 +78,15 @@ class TargetSink:
             self.link.clear_faults()
             return self.link.enable()     # the device's STATUS after ENABLE
 
+    def angle_at_enable(self) -> float | None:
+        """The joint's measured angle as the device reported it at the last ENABLE, where the
+        link has it (CAN: MIT mode's ENTER reply, kept by the link as its rate limiter's start);
+        None for UART (STATUS has no angle) and for `none`."""
+        if self.link is None or not self.is_can:
+            return None
+        a = getattr(self.link, "_last_cmd_angle", None)
+        return None if a is None else float(a)
+
     def disable(self) -> None:
         if self.link is None:
             return
