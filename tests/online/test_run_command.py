@@ -86,3 +86,22 @@ def test_run_over_can_writes_the_candump_log_and_report(tmp_path):
     assert all(ln.startswith("(") and " can0 " in ln and "#" in ln for ln in lines)
     assert (tmp_path / "s" / "report.md").is_file() and (tmp_path / "s" / "latency.png").is_file()
     assert np.isfinite(log.columns["t_apply_us"]).sum() >= sent * 0.9
+
+
+def test_run_over_the_virtual_can_bus_starts_its_simulator_in_process(tmp_path):
+    # python-can's virtual bus exists inside one process only: `--sink can:virtual` runs the
+    # simulated actuator there, and every target is answered and applied by it.
+    need_runtime()
+    data = save_recording(bundle_recording(), tmp_path / "data")
+    p = _gaitcast("run", "--bundle", str(BUNDLE), "--source", f"replay:{data}", "--sink", "can:virtual:t-run",
+                  "--quiet", "--duration", "1.5", "--log", str(tmp_path / "s"))
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    assert "in-process" in out
+    log = load_session(tmp_path / "s")
+    sent = log.columns["action"] == "sent"
+    assert sent.sum() >= 15
+    assert np.isfinite(log.columns["measured_deg"][sent]).mean() > 0.9      # the actuator answered
+    assert np.isfinite(log.columns["t_apply_us"][sent]).mean() > 0.9        # and applied (its log merged)
+    assert (tmp_path / "s" / "device" / "device_targets.csv").is_file()
+    assert log.meta["summary"]["counters"].get("event_enabled") == 1

@@ -94,11 +94,24 @@ def run(args) -> int:
     source = open_source(args.source, lsl_config=args.lsl_config)
     log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
     Path(log).mkdir(parents=True, exist_ok=True)
-    sink = None
+    sink = sim = None
+    device_log = args.device_log
     try:
-        sink = TargetSink(args.sink, can_log=f"{log}/can.log", **_link_options(args.link_option))
+        spec = args.sink
+        if spec == "can:virtual" or spec.startswith("can:virtual:"):
+            # python-can's virtual bus lives inside one process: nothing outside this one could
+            # answer on it, so the simulated actuator runs here, on a thread.
+            from gaitcast.online.simulator import InProcessCanSimulator
+
+            sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
+            spec = sim.sink_spec
+            device_log = device_log or str(sim.target_log)
+            print(f"run: can:virtual is in-process only: the exoskeleton simulator runs on channel "
+                  f"{sim.channel!r} in this process (its latency is not a separate device's; "
+                  f"use can:slcan over a pty for that)", flush=True)
+        sink = TargetSink(spec, can_log=f"{log}/can.log", **_link_options(args.link_option))
         session = OnlineSession(rt, source, sink, log, duration_s=args.duration,
-                                margin_ms=args.margin_ms, device_log=args.device_log,
+                                margin_ms=args.margin_ms, device_log=device_log,
                                 realtime_priority=0 if args.no_realtime else 80,
                                 progress=None if args.quiet else (lambda line: print(line, flush=True)),
                                 meta={"command": " ".join(sys.argv)})
@@ -108,6 +121,8 @@ def run(args) -> int:
     finally:
         if sink is not None:
             sink.close()
+        if sim is not None:
+            sim.stop()
         source.close()
     print_summary(s)
     if args.report:

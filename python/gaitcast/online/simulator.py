@@ -79,3 +79,35 @@ class SimulatorProcess:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+class InProcessCanSimulator:
+    """The simulated actuator on python-can's virtual bus, which exists only inside one process:
+    `gaitcast run --sink can:virtual[:CHANNEL]` runs it on a thread of its own process. It shares
+    the host's GIL, so its latency figures are not those of a separate device (use can:slcan over
+    a pseudo-terminal, the demo's default, to measure)."""
+
+    def __init__(self, folder, channel: str = "gaitcast", start_angle_deg: float = 10.0):
+        from firmware_sim.simulator import Simulator
+
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.target_log = self.folder / "device_targets.csv"
+        self.channel = channel
+        try:
+            self._sim = Simulator("can", interface="virtual", channel=channel,
+                                  target_log=str(self.target_log), start_angle_deg=start_angle_deg)
+            self._sim.start()
+        except (RuntimeError, ValueError) as exc:
+            raise SinkError(f"could not start the simulator on the virtual CAN bus {channel!r}: {exc}") from exc
+
+    @property
+    def sink_spec(self) -> str:
+        return f"can:virtual:{self.channel}"
+
+    def stop(self) -> dict:
+        self._sim.stop()
+        try:
+            return dict(self._sim.summary())
+        except Exception as exc:  # the summary is a courtesy; the session log has the figures
+            return {"error": repr(exc)}
