@@ -72,17 +72,21 @@ def prepare(rec, design, require_cycles: bool = True, angle_only_ok: bool = Fals
     """`angle_only_ok`: a recording without a complete gait cycle (a short calibration part) gets
     angle-only labels instead of an error: the angle where it is known, G/mu/sigma/phase NaN."""
     from gaitcast import dsp
+
+    lab = prepare_labels(rec, angle_only_ok) if require_cycles else None
+    return Prepared(rec.key, rec.subject, dsp.preprocess(rec.emg, design), lab)
+
+
+def prepare_labels(rec, angle_only_ok: bool = False):
+    """The labels `prepare` gives a recording, without its EMG preprocessing."""
     from gaitcast.data.labels import gait_labels
 
-    lab = None
-    if require_cycles:
-        try:
-            lab = gait_labels(rec)
-        except DataError:
-            if not angle_only_ok:
-                raise
-            lab = angle_only_labels(rec)
-    return Prepared(rec.key, rec.subject, dsp.preprocess(rec.emg, design), lab)
+    try:
+        return gait_labels(rec)
+    except DataError:
+        if not angle_only_ok:
+            raise
+        return angle_only_labels(rec)
 
 
 def angle_only_labels(rec):

@@ -65,3 +65,27 @@ def test_bench_train_writes_the_figures(tmp_path, capsys):
         assert fig[k] > 0, k
     assert fig["max_abs_output_diff_vs_plain"] < 1e-3
     assert "speed-up" in capsys.readouterr().out
+
+
+def test_train_dry_run_prints_the_plan_train_pipeline_follows(tmp_path, tiny_folder, tiny_dataset, capsys):
+    from gaitcast.training.config import load_config, parse_set
+    from gaitcast.training.run import split_target, train_pipeline
+
+    out = tmp_path / "dry"
+    args = ["--target", "S03", "--epochs", "2", *TINY_SET]
+    assert main(["train", "--data", str(tiny_folder), "--out", str(out), "--dry-run", *args]) == 0
+    printed = capsys.readouterr().out
+    plan, end = json.JSONDecoder().raw_decode(printed)
+    assert not out.exists()  # nothing written
+    assert "[optim]" in printed[end:] and "batch_size = 16" in printed[end:]
+    assert plan["subjects"] == ["S01", "S02"] and plan["target"] == "S03" and plan["model"] == "proposed"
+    assert set(plan["steps"]) == {"timing", "main", "finetune"} and plan["steps"]["main"]["epochs"] == 2
+    # the numbers are the ones training then uses
+    over = parse_set(TINY_SET[1::2])
+    over.update(main={"epochs": 2, "patience": 0}, timing={"epochs": 2, "patience": 0})
+    cfg = load_config(overrides=over)
+    tr, ca, _ = split_target(tiny_dataset, "S03", cfg)
+    run = train_pipeline(tr, ca, cfg, progress=False)
+    for k, s in plan["steps"].items():
+        assert s["train_windows"] == run.steps[k]["windows"], k
+        assert s["optimizer_steps_max"] == run.steps[k]["optimizer_steps_run"], k

@@ -23,6 +23,9 @@ def register(sub) -> None:
                    help="override any config key, e.g. --set optim.lr=0.001 (repeatable)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its checkpoints")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the resolved plan (subjects, windows, batches, epochs, optimizer steps) as "
+                   "JSON and the config as TOML; train nothing, write nothing")
     p.set_defaults(func=run)
 
 
@@ -48,7 +51,7 @@ def run(args) -> int:
         over.setdefault("finetune", {})["target"] = args.target
     cfg = load_config(args.config, over)
     out = Path(args.out)
-    if out.exists() and any(out.iterdir()) and not args.resume:
+    if out.exists() and any(out.iterdir()) and not (args.resume or args.dry_run):
         raise ConfigError(f"run folder {out} already exists and is not empty; choose a new --out, "
                           "or pass --resume to continue it")
     ds = load_dataset(args.data, format=args.format)
@@ -61,6 +64,15 @@ def run(args) -> int:
         log(f"target {target}: {len(calib)} calibration part(s), {len(test)} recording(s) left for testing")
     else:
         train, calib = list(ds), []
+    if args.dry_run:
+        import json
+
+        from gaitcast.training.config import to_toml
+        from gaitcast.training.run import plan
+
+        print(json.dumps(dict(plan(train, calib, cfg), data=str(args.data), out=str(out)), indent=1))
+        print(to_toml(cfg))
+        return 0
     run_ = train_pipeline(train, calib, cfg, out=out, resume=args.resume, progress=not args.quiet, log=log)
     for step, res in run_.steps.items():
         print(f"{step}: {res}")
