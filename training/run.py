@@ -99,7 +99,10 @@ def _model_name(cfg) -> str:
 
 
 def split_target(dataset, target: str, cfg: dict):
-    """(training recordings, target calibration recordings, target test recordings)."""
+    """(training recordings, target calibration recordings, target test recordings). A target with
+    one recording: its first `finetune.calib_fraction` calibrates; the test part starts one window +
+    horizon after it (no test window holds a calibration sample, no calibration label lies in a test
+    window), as the evaluation's one-recording protocol."""
     from gaitcast.training.pipeline import head
 
     subjects = dataset.subjects()
@@ -115,7 +118,16 @@ def split_target(dataset, target: str, cfg: dict):
         frac = float(f["calib_fraction"])
         if not 0 < frac < 1:
             raise ConfigError(f"finetune.calib_fraction must be in (0, 1), got {frac}")
-        return train, [head(tgt[0], frac)], tgt
+        from gaitcast.evaluation.protocols import slice_recording
+
+        rec = tgt[0]
+        calib = head(rec, frac)
+        L, _, H = _spec(cfg).samples(rec.emg_fs)
+        start = calib.emg.shape[0] + L + H
+        if start + L + H > rec.emg.shape[0]:
+            raise DataError(f"target {target}: after its calibration part ({frac:g} of the recording) and a "
+                            f"gap of one window + horizon, no test window is left; lower finetune.calib_fraction")
+        return train, [calib], [slice_recording(rec, start, rec.emg.shape[0], "test")]
     k = int(f["calib_trials"])
     if not 1 <= k < len(tgt):
         raise ConfigError(f"finetune.calib_trials = {k}, but target {target} has {len(tgt)} recordings; "

@@ -74,7 +74,6 @@ def test_adabn_is_not_worse_than_the_training_mean(adabn_run):
     lab = gait_labels(rec)
     L, _, H = run.spec.samples(run.fs)
     starts = window_starts(rec.emg.shape[0], rec.emg_fs, run.spec, lab.valid)
-    starts = starts[starts >= ca[0].emg.shape[0] + L + H]  # the part after calibration
     y = lab.angle[starts + L - 1 + H]
     pred = predict(run, rec, starts)["angle"]
     train_mean = np.nanmean(np.concatenate([gait_labels(r).angle for r in tr]))

@@ -163,3 +163,18 @@ def test_config_file_merges_and_is_checked(tmp_path):
         load_config(overrides={"main": {"epochs": "many"}})
     with pytest.raises(ConfigError, match="not found"):
         load_config(tmp_path / "missing.toml")
+
+
+def test_split_target_one_recording_tests_only_after_the_calibration_part(tiny_dataset, tiny_config):
+    cfg = tiny_config()
+    tr, ca, te = split_target(tiny_dataset, "S03", cfg)
+    rec = [r for r in tiny_dataset if r.subject == "S03"][0]
+    L, _, H = (300, 50, 50)
+    assert len(ca) == 1 and len(te) == 1 and all(r.subject != "S03" for r in tr)
+    src = te[0].meta["split_source"]
+    assert src["start"] == ca[0].emg.shape[0] + L + H and src["end"] == rec.emg.shape[0]
+    np.testing.assert_array_equal(te[0].emg, rec.emg[src["start"]:])
+    with pytest.raises(ConfigError):
+        split_target(tiny_dataset, "S03", tiny_config(finetune={"calib_fraction": 1.5}))
+    with pytest.raises(DataError, match="no test window is left"):
+        split_target(tiny_dataset, "S03", tiny_config(finetune={"calib_fraction": 0.97}))
