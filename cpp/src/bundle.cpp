@@ -90,6 +90,7 @@ BundleModel read_model(const Reader& r, const json& models, const char* key, con
     if (!o.is_string()) r.fail(p + ".outputs", "must hold strings");
     out.outputs.push_back(o.get<std::string>());
   }
+  if (m.contains("prepack_weights")) out.prepack_weights = r.boolean(m, p, "prepack_weights");  // optional
   return out;
 }
 

@@ -93,6 +93,7 @@ Session::Session(std::shared_ptr<Library> lib, const std::string& model_path,
   opts.SetGraphOptimizationLevel(cfg.optimization);
   opts.AddConfigEntry("session.intra_op.allow_spinning", cfg.allow_spinning ? "1" : "0");
   opts.AddConfigEntry("session.inter_op.allow_spinning", cfg.allow_spinning ? "1" : "0");
+  opts.AddConfigEntry("session.disable_prepacking", cfg.prepack_weights ? "0" : "1");
   try {
     session_ = std::make_unique<Ort::Session>(lib_->env(), model_path.c_str(), opts);
   } catch (const Ort::Exception& e) {

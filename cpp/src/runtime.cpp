@@ -34,8 +34,10 @@ std::size_t find_output(const ort::Session& s, const BundleModel& m, const std::
 std::unique_ptr<ort::Session> open_session(const std::shared_ptr<ort::Library>& lib, const BundleModel& m, int C, int L,
                                            const ort::SessionConfig& cfg) {
   std::unique_ptr<ort::Session> s;
+  ort::SessionConfig c = cfg;
+  c.prepack_weights = cfg.prepack_weights && m.prepack_weights;  // the bundle knows what its model runs fastest with
   try {
-    s = std::make_unique<ort::Session>(lib, m.path, std::vector<std::vector<int64_t>>{{1, C, L}}, cfg);
+    s = std::make_unique<ort::Session>(lib, m.path, std::vector<std::vector<int64_t>>{{1, C, L}}, c);
   } catch (const std::exception& e) {
     throw BundleError("bundle model '" + m.file + "' cannot be loaded for input (1, " + std::to_string(C) + ", " +
                       std::to_string(L) + "): " + e.what());

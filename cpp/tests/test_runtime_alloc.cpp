@@ -39,8 +39,9 @@ TEST(RuntimeAlloc, CountingOperatorNewSeesAllocations) {
 
 // ONNX Runtime's Run() itself allocates a fixed number of small blocks per call (its execution
 // frame), even with pre-bound tensors; that is outside gaitcast's control. Measured here per model.
-long ort_allocs_per_run(const std::string& model_path, int C, int L, std::vector<long>* each = nullptr) {
-  gaitcast::ort::Session s(gaitcast::ort::Library::load(), model_path, {{1, C, L}});
+long ort_allocs_per_run(const std::string& model_path, int C, int L, std::vector<long>* each = nullptr,
+                        const gaitcast::ort::SessionConfig& cfg = {}) {
+  gaitcast::ort::Session s(gaitcast::ort::Library::load(), model_path, {{1, C, L}}, cfg);
   for (int i = 0; i < 5; ++i) s.run();
   long first = -1;
   for (int i = 0; i < 20; ++i) {
@@ -60,6 +61,26 @@ TEST(RuntimeAlloc, OrtRunAllocatesTheSameEveryCall) {
   const long n = ort_allocs_per_run(kData + "/decoupled/model.onnx", 3, 100, &each);
   for (long v : each) EXPECT_EQ(v, n);
   std::printf("ONNX Runtime Run(): %ld heap allocations per call (model.onnx of the fixture)\n", n);
+}
+
+// Regression guard. What the 33 are (measured per op with single-node models, docs/bundle.md):
+// 13 per Run() whatever the model (execution frame, fetch bookkeeping), then about one per
+// intermediate tensor object and kernel temporaries (MatMul's helper, broadcasting, reductions).
+// Tensor data comes from the arena (no malloc in steady state); no session option removes the rest
+// (mem pattern off: 34, arena off: 31 plus mallocs for the data, env allocators: 33). A change to
+// the session options or the fixture that adds allocations fails here; another ONNX Runtime only prints.
+TEST(RuntimeAlloc, OrtRunAllocationCountIsTheMeasuredOne) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  const std::string version = gaitcast::ort::Library::load()->version();
+  const long n = ort_allocs_per_run(kData + "/decoupled/model.onnx", 3, 100);
+  gaitcast::ort::SessionConfig unpacked;
+  unpacked.prepack_weights = false;
+  const long n_unpacked = ort_allocs_per_run(kData + "/decoupled/model.onnx", 3, 100, nullptr, unpacked);
+  std::printf("ONNX Runtime %s Run(): %ld allocations per call, %ld with prepacking off\n", version.c_str(), n,
+              n_unpacked);
+  if (version.rfind("1.32.", 0) != 0) GTEST_SKIP() << "count measured for ONNX Runtime 1.32 only, this is " << version;
+  EXPECT_EQ(n, 33);
+  EXPECT_EQ(n_unpacked, 33);
 }
 
 TEST(RuntimeAlloc, ProcessAllocatesNothingBeyondOnnxRuntimeRunInSteadyState) {

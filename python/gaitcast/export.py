@@ -41,9 +41,11 @@ def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _model_entry(name: str, data: bytes, outputs) -> dict:
+def _model_entry(name: str, data: bytes, outputs, prepack: bool = True) -> dict:
+    # prepack_weights false: ONNX Runtime's weight prepacking off, which streams the float32 heads
+    # faster at batch 1 (docs/bundle.md "Speed"); quantised ops (MatMulNBits) need it on.
     return {"file": name, "sha256": sha256_bytes(data), "size_bytes": len(data), "input": "window",
-            "outputs": list(outputs)}
+            "outputs": list(outputs), "prepack_weights": bool(prepack)}
 
 
 def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, horizon: int, design,
@@ -81,8 +83,9 @@ def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, h
         "activation_mask": ({"bins": int(mask.shape[0]), "values": mask.tolist()} if mask is not None else None),
         "variant": {"decoupled": bool(decoupled), "activation_filter": bool(activation_filter)},
         "models": {
-            "timing": _model_entry("timing.onnx", timing_onnx, ["phase"]) if timing_onnx is not None else None,
-            "model": _model_entry("model.onnx", model_onnx, model_outputs),
+            "timing": (_model_entry("timing.onnx", timing_onnx, ["phase"], quantization is not None)
+                       if timing_onnx is not None else None),
+            "model": _model_entry("model.onnx", model_onnx, model_outputs, quantization is not None),
         },
         "quantization": quantization,
         "output": {

@@ -66,6 +66,7 @@ def test_other_schema_version(bundle_copy):
     (lambda m: m["safety"].update(min_angle_deg=100.0), r"min_angle_deg < max_angle_deg"),
     (lambda m: m["models"]["model"].update(file="../model.onnx"), r"must be a file name inside the bundle"),
     (lambda m: m["filter"].update(fs=1000.0), r"'filter.fs' is 1000"),
+    (lambda m: m["models"]["model"].update(prepack_weights="no"), r"'models.model.prepack_weights' must be true or false"),
 ])
 def test_bad_manifest_fields(bundle_copy, edit, message):
     b = bundle_copy()
@@ -84,3 +85,24 @@ def test_not_a_bundle(tmp_path):
     (tmp_path / "manifest.json").write_text("{")
     with pytest.raises(BundleError, match="not valid JSON"):
         gaitcast.Runtime(tmp_path)
+
+
+@pytest.mark.parametrize("prepack", [True, False, None])
+def test_prepack_weights_is_optional_and_does_not_change_the_predictions(bundle_copy, prepack):
+    """A bundle without the field (older exports) loads with prepacking on; either setting gives the
+    same predictions to float32 rounding (it only changes how ONNX Runtime lays out the weights)."""
+    from gaitcast.predict import runtime_predict
+    from runtimehelpers import DATA, fixture_recording
+
+    raw = fixture_recording()
+    ref = runtime_predict(DATA / "decoupled", raw)["raw_angle_deg"]
+    b = bundle_copy()
+    man = json.loads((b / "manifest.json").read_text())
+    for entry in man["models"].values():
+        if entry is not None:
+            entry.pop("prepack_weights", None)
+            if prepack is not None:
+                entry["prepack_weights"] = prepack
+    (b / "manifest.json").write_text(json.dumps(man))
+    got = runtime_predict(b, raw)["raw_angle_deg"]
+    assert abs(got - ref).max() <= 1e-4

@@ -58,6 +58,8 @@ def test_export_run_then_predict_with_every_engine(run_and_data, capsys):
 
     man = json.loads((b / "manifest.json").read_text())
     assert man["provenance"]["data_fingerprint"] == "synthetic-seed-3" and man["safety"]["max_angle_deg"] == 150.0
+    # float32: ONNX Runtime's weight prepacking off (faster batch-1 heads, docs/bundle.md "Speed")
+    assert man["models"]["model"]["prepack_weights"] is False and man["models"]["timing"]["prepack_weights"] is False
     assert man["channels"] == list(SMALL_CHANNELS) and man["window"]["length"] == SMALL["L"]
     res = {}
     for engine, extra in [("torch", []), ("onnx", []), ("cpp", ["--block", "random"])]:
@@ -117,6 +119,7 @@ def test_export_w8_bundle_cpp_matches_onnxruntime_and_stays_near_float32(run_and
     man = json.loads((b / "manifest.json").read_text())
     q = man["quantization"]
     assert q["kind"] == "w8" and "MatMulNBits" in q["scheme"]
+    assert man["models"]["model"]["prepack_weights"] is True  # MatMulNBits runs from its prepacked layout
     acc = q["accuracy"]
     assert acc["predictions"] > 100 and np.isfinite(acc["delta_rmse_deg"])
     assert acc["angle_dev_vs_fp32_max_deg"] <= W8_ANGLE_TOL_DEG

@@ -31,6 +31,7 @@ struct BundleModel {
   std::uint64_t size_bytes = 0;
   std::string input;   // input name ("window")
   std::vector<std::string> outputs;
+  bool prepack_weights = true;  // optional "prepack_weights": false turns ONNX Runtime's prepacking off
 };
 
 struct Bundle {

@@ -45,6 +45,9 @@ struct SessionConfig {
   int intra_op_threads = 1;
   bool allow_spinning = false;
   GraphOptimizationLevel optimization = ORT_ENABLE_ALL;
+  // false: "session.disable_prepacking". For float32 batch-1 Gemms MLAS's unpacked path streams the
+  // weights faster (measured, docs/bundle.md "Speed"); MatMulNBits needs its prepacked layout.
+  bool prepack_weights = true;
 };
 
 // One model with float32 inputs/outputs of fixed shapes, its tensors allocated and bound once, so

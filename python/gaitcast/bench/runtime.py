@@ -223,12 +223,16 @@ def run(args) -> int:
     # --- references, same process, same models, one thread.
     import onnxruntime as ort
 
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = 1
-    so.inter_op_num_threads = 1
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    ts = ort.InferenceSession(str(bundle / "timing.onnx"), so, providers=["CPUExecutionProvider"])
-    ms = ort.InferenceSession(str(bundle / "model.onnx"), so, providers=["CPUExecutionProvider"])
+    def session(entry):  # the C++ runtime's options
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = 1
+        so.inter_op_num_threads = 1
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        so.add_session_config_entry("session.disable_prepacking", "0" if entry.get("prepack_weights", True) else "1")
+        return ort.InferenceSession(str(bundle / entry["file"]), so, providers=["CPUExecutionProvider"])
+
+    ts, ms = session(man["models"]["timing"]), session(man["models"]["model"])
     ort_ns, ort_cpu = _python_hops(man, raw, lambda w: ts.run(None, {"window": w})[0],
                           lambda x: ms.run(None, {"window": x}), args.ref_hops)
     torch_ns = None
