@@ -227,7 +227,8 @@ void bind_runtime(py::module_& m) {
 
   py::class_<PyLoop>(m, "Loop", "Fixed-period loop on its own thread, fed through a sample queue")
       .def(py::init([](std::shared_ptr<Runtime> rt, std::size_t queue_samples, py::object sink, double period_s,
-                       int realtime_priority, bool lock_memory, bool wake_on_data, int cpu) {
+                       int realtime_priority, bool lock_memory, bool wake_on_data, int cpu,
+                       double watchdog_margin_s) {
              if (!(period_s > 0)) throw py::value_error("Loop: period_s must be > 0");
              auto pl = std::make_unique<PyLoop>();
              pl->queue = std::make_unique<SampleQueue>(rt->channels(), queue_samples);
@@ -237,6 +238,8 @@ void bind_runtime(py::module_& m) {
              cfg.lock_memory = lock_memory;
              cfg.wake_on_data = wake_on_data;
              cfg.cpu = cpu;
+             if (!(watchdog_margin_s >= 0)) throw py::value_error("Loop: watchdog_margin_s must be >= 0");
+             cfg.watchdog_margin = std::chrono::nanoseconds(static_cast<std::int64_t>(watchdog_margin_s * 1e9));
              FixedPeriodLoop::Sink s;
              if (!sink.is_none()) {
                // The sink runs on the loop's thread: take the GIL only for the Python call.
@@ -255,7 +258,7 @@ void bind_runtime(py::module_& m) {
            }),
            py::arg("runtime"), py::arg("queue_samples"), py::arg("sink") = py::none(), py::arg("period_s") = 0.05,
            py::arg("realtime_priority") = 80, py::arg("lock_memory") = false, py::arg("wake_on_data") = false,
-           py::arg("cpu") = -1, py::keep_alive<1, 2>())
+           py::arg("cpu") = -1, py::arg("watchdog_margin_s") = 0.005, py::keep_alive<1, 2>())
       .def("push",
            [](PyLoop& l, const py::array& block) {
              gaitcast::py_checks::require_2d(block, l.queue->channels(), "Loop.push");

@@ -199,16 +199,14 @@ void FixedPeriodLoop::run(std::uint64_t cycles) {
 
 void FixedPeriodLoop::run_on_data(std::uint64_t cycles) {
   const std::int64_t period = cfg_.period.count();
-  const std::int64_t S = rt_.stride();
-  // The boundary due first is due one period from now; each later one a period after the one
-  // before, whatever happened between: deadlines stay on the data's schedule.
-  const std::int64_t d0 = mono_ns() + period;
-  const std::uint64_t b0 = next_boundary();
-  auto due = [&](std::uint64_t b) { return d0 + static_cast<std::int64_t>((b - b0) / S) * period; };
-  std::int64_t not_before = 0;  // after a watchdog cycle the next one waits at least a period
+  const std::int64_t margin = cfg_.watchdog_margin.count();
+  // The first boundary is due one period from now. After that each boundary is due a period plus
+  // the margin after the block that completed the previous one, so the deadlines follow the
+  // source's clock (an amplifier's drifts against ours) and stay an upper bound.
+  std::int64_t next_due = mono_ns() + period;
   for (std::uint64_t k = 0; (cycles == 0 || k < cycles) && !stop_.load(); ++k) {
     const std::uint64_t nb = next_boundary();
-    const std::int64_t wake_at = std::max(due(nb), not_before);
+    const std::int64_t wake_at = next_due;
     const std::uint64_t need = consumed_ + (nb + 1 - rt_.samples_seen());
     const bool got = queue_.wait_for_index(need, wake_at, stop_);
     if (stop_.load()) break;
@@ -216,21 +214,22 @@ void FixedPeriodLoop::run_on_data(std::uint64_t cycles) {
     const std::int64_t trigger = got ? std::min(queue_.last_push_ns(), woke) : wake_at;
     cycle_once();
     const std::int64_t done = mono_ns();
-    const std::uint64_t nb2 = next_boundary();
+    const bool progress = next_boundary() > nb;
     std::lock_guard<std::mutex> lock(stats_mu_);
     ++stats_.cycles;
     stats_.wake_late.record(woke - trigger);
     stats_.cycle.record(done - woke);
     if (got) {
       ++stats_.data_wakeups;
+      if (progress) next_due = trigger + period + margin;
     } else {
-      ++stats_.late_data;
-      not_before = wake_at + period;
+      ++stats_.late_data;           // the deadline came before the boundary's block
+      next_due = wake_at + period;  // wait for it (and the next) at most another period
     }
-    if (nb2 > nb && done > due(nb2)) {
+    if (progress && done > next_due) {
       // Overrun: this cycle's own work ran past the next boundary's deadline.
       ++stats_.overruns;
-      stats_.missed_cycles += static_cast<std::uint64_t>((done - due(nb2)) / period + 1);
+      stats_.missed_cycles += static_cast<std::uint64_t>((done - next_due) / period + 1);
     }
   }
 }

@@ -169,3 +169,31 @@ TEST(FixedPeriodLoop, WakeOnDataWatchdogFiresWithoutData) {
   EXPECT_EQ(st.samples, 50u);   // the watchdog cycles still drained the queue
   EXPECT_EQ(n, 0);
 }
+
+TEST(FixedPeriodLoop, WakeOnDataDeadlinesFollowASlowerSourceClock) {
+  if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
+  int C = 0;
+  const auto raw = read_recording(C);
+  auto rt = Runtime::open(kData + "/decoupled");  // L = 100, S = 25
+  SampleQueue q(C, 2000);
+  std::atomic<int> n{0};
+  LoopConfig cfg;
+  cfg.period = 50ms;
+  cfg.watchdog_margin = 40ms;
+  cfg.realtime_priority = 0;
+  cfg.lock_memory = false;
+  cfg.wake_on_data = true;
+  FixedPeriodLoop loop(*rt, q, [&](const Prediction&) { ++n; }, cfg);
+  q.push(raw.data(), 99);
+  loop.start();
+  // A source 40 % slower than the period (one boundary every 70 ms): on a fixed grid every block
+  // after the second would be later than its deadline; deadlines that follow the data are not.
+  for (std::size_t b = 0; b < 7; ++b) {
+    q.push(&raw[(99 + 25 * b) * C], b == 0 ? 1 : 25);
+    std::this_thread::sleep_for(70ms);
+  }
+  loop.stop();
+  const auto st = loop.stats();
+  EXPECT_EQ(n.load(), 7);
+  EXPECT_LT(st.late_data, 3u);  // a badly loaded machine may oversleep once or twice, not 5 times
+}

@@ -120,9 +120,11 @@ class Runtime:
         return self._impl.last_model_input()
 
     def loop(self, sink=None, period_s: float = 0.05, queue_s: float = 2.0, realtime_priority: int = 80,
-             lock_memory: bool = False, wake_on_data: bool = False, cpu: int = -1) -> "Loop":
+             lock_memory: bool = False, wake_on_data: bool = False, cpu: int = -1,
+             watchdog_margin_s: float = 0.005) -> "Loop":
         """A fixed-period loop over this runtime (see Loop)."""
-        return Loop(self, sink, period_s, queue_s, realtime_priority, lock_memory, wake_on_data, cpu)
+        return Loop(self, sink, period_s, queue_s, realtime_priority, lock_memory, wake_on_data, cpu,
+                    watchdog_margin_s)
 
 
 class Loop:
@@ -131,16 +133,17 @@ class Loop:
     loop's thread). `push(block)` queues raw samples from any thread. SCHED_FIFO and mlockall are
     used when permitted; `stats()` says whether they were and why not. With `wake_on_data` a cycle
     starts as soon as the sample completing its stride boundary is pushed; the deadline (one period
-    after start, then every period) is a watchdog that runs the cycle without it (`late_data`).
+    after start, then a period plus `watchdog_margin_s` after the block that completed the previous
+    boundary) is a watchdog that runs the cycle without it (`late_data`).
     `cpu` pins the loop's thread to one CPU."""
 
     def __init__(self, runtime: Runtime, sink=None, period_s: float = 0.05, queue_s: float = 2.0,
                  realtime_priority: int = 80, lock_memory: bool = False, wake_on_data: bool = False,
-                 cpu: int = -1):
+                 cpu: int = -1, watchdog_margin_s: float = 0.005):
         cap = max(1, int(round(queue_s * runtime.fs)))
         self.runtime = runtime
         self._impl = _rt.Loop(runtime._impl, cap, sink, period_s, realtime_priority, lock_memory,
-                              wake_on_data, cpu)
+                              wake_on_data, cpu, watchdog_margin_s)
 
     def push(self, block) -> int:
         return self._impl.push(np.ascontiguousarray(block, dtype=np.float32))

@@ -3,8 +3,8 @@
 // prediction to a sink. A cycle that ends after its next deadline is an overrun; the deadlines it
 // skipped are counted as missed cycles (never made up by running late cycles back to back).
 // With wake_on_data a cycle starts as soon as the sample that completes the next stride boundary
-// is queued, and the deadline (the boundary's expected arrival plus the caller's margin) is only a
-// watchdog: it fires a cycle without that sample when the data is late (counted, late_data).
+// is queued, and the deadline (a period plus watchdog_margin after the previous boundary's block)
+// is only a watchdog: it fires a cycle without that sample when the data is late (late_data).
 #pragma once
 
 #include <atomic>
@@ -65,6 +65,9 @@ struct LoopConfig {
   int realtime_priority = 80;  // SCHED_FIFO priority when permitted; 0 = do not ask
   bool lock_memory = true;     // mlockall(MCL_CURRENT | MCL_FUTURE) when permitted
   bool wake_on_data = false;   // start each cycle when its stride boundary's sample is queued
+  // wake_on_data: a boundary is due this long after a period past the block that completed the
+  // previous one; its cycle runs without it then (late_data).
+  std::chrono::nanoseconds watchdog_margin = std::chrono::milliseconds(5);
   int cpu = -1;                // pin the loop's thread to this CPU (-1: leave the affinity alone)
 };
 

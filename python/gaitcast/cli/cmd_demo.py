@@ -13,12 +13,15 @@ def register(sub) -> None:
     p.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     p.add_argument("--link", choices=("uart", "can"), default="uart",
                    help="UART at 921600 baud or CAN (slcan) at 1 Mbit/s, both emulated")
+    p.add_argument("--quantize", choices=("none", "int8", "w8"), default="none",
+                   help="export the bundle with quantised weights (gaitcast export --quantize): about "
+                        "half the runtime's compute, which the 5 ms latency goal needs on this machine")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from gaitcast.online.demo import print_demo_summary, run_demo
 
-    s = run_demo(args.out, quick=args.quick, link=args.link)
+    s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize)
     print_demo_summary(s, args.out)
     return 0

@@ -77,7 +77,7 @@ def _offline(run, recs) -> dict:
     return accuracy(np.concatenate(p_all), np.concatenate(t_all))
 
 
-def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print) -> dict:
+def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none") -> dict:
     import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
     from gaitcast.data import save_dataset
     from gaitcast.data import synth
@@ -126,9 +126,10 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print) -> di
     for name, a in acc.items():
         pr.note(f"{name:9s} RMSE {a['rmse']:.2f} deg  NRMSE {a['nrmse']:.3f}  R2 {a['r2']:.3f}")
 
-    pr.stage("export the proposed model as a bundle (ONNX + manifest)")
+    pr.stage("export the proposed model as a bundle (ONNX + manifest)"
+             + (f", weights quantised ({quantize})" if quantize != "none" else ""))
     parity = export_run(out / "runs" / "proposed", out / "bundle", overwrite=True,
-                        data_raw=test[0].emg[: int(10 * test[0].emg_fs)])
+                        data_raw=test[0].emg[: int(10 * test[0].emg_fs)], quantize=quantize)
     pr.note(f"bundle {out / 'bundle'}; ONNX vs torch max deviation {json.dumps(parity, default=str)[:160]}")
 
     pr.stage(f"start the exoskeleton simulator ({link}, wire-time emulation) on a pseudo-terminal")
@@ -157,6 +158,7 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print) -> di
         "r2_proposed": acc["proposed"]["r2"], "rmse_baseline": acc["stcnn"]["rmse"],
         "nrmse_baseline": acc["stcnn"]["nrmse"], "r2_baseline": acc["stcnn"]["r2"],
         "held_out_subject": target, "streamed_recording": rec.key, "link": link, "quick": quick,
+        "quantize": quantize,
         "loop": s.get("loop", {}), "device": {k: v for k, v in device.items() if not isinstance(v, (dict, list))},
         "demo_seconds": round(time.monotonic() - t_start, 1),
     }

@@ -10,8 +10,9 @@ Three threads share the work so none of them blocks another:
 
 The loop wakes on data: each cycle starts when the block that completes its stride boundary is
 pushed. Its deadlines (started one stride before the first full window, `margin_ms` after a block
-arrived, then every period) are a watchdog only: a boundary whose block is later than that runs a
-cycle without it (counted, `late_data`) and is processed the moment it arrives.
+arrived; then a period plus `margin_ms` after the block that completed the previous boundary) are
+a watchdog only: a boundary whose block is later runs a cycle without it (counted, `late_data`)
+and is processed the moment it arrives.
 """
 from __future__ import annotations
 
@@ -601,7 +602,8 @@ class OnlineSession:
         gc.disable()
         loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6, queue_s=30.0,
                             realtime_priority=self.realtime_priority, lock_memory=False,
-                            wake_on_data=True, cpu=self._cpus[0] if self._cpus else -1)
+                            wake_on_data=True, cpu=self._cpus[0] if self._cpus else -1,
+                            watchdog_margin_s=self.margin_ms / 1000.0)
         self._loop = loop
         self._tele_stop = threading.Event()
         tele = threading.Thread(target=self._telemetry_loop, name="gaitcast-telemetry", daemon=True)

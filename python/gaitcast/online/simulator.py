@@ -58,6 +58,15 @@ class SimulatorProcess:
             os.sched_setscheduler(self._sim.proc.pid, os.SCHED_FIFO, os.sched_param(o.realtime_priority))
         except (OSError, AttributeError) as exc:
             self.realtime = f"simulator not real-time ({getattr(exc, 'strerror', exc)})"
+        # A microcontroller has a CPU of its own: keep the simulator off the CPU the session's loop
+        # takes (the last allowed one, OnlineSession._placement), where it would wait for compute.
+        try:
+            cpus = sorted(os.sched_getaffinity(0))
+            if len(cpus) >= 2:
+                for tid in os.listdir(f"/proc/{self._sim.proc.pid}/task"):
+                    os.sched_setaffinity(int(tid), set(cpus[:-1]))
+        except (OSError, AttributeError):
+            pass
 
     @property
     def sink_spec(self) -> str:
