@@ -184,3 +184,19 @@ def accuracy_cost(fp32_bundle, quant_bundle, rec) -> dict:
     return {"test": f"{rec.subject}/{rec.trial}", "predictions": int(ok.sum()), "rmse_fp32_deg": r32,
             "rmse_quantized_deg": rq, "delta_rmse_deg": rq - r32, "angle_dev_vs_fp32_max_deg": float(dev.max()),
             "angle_dev_vs_fp32_mean_deg": float(dev.mean())}
+
+
+def pooled_accuracy_cost(fp32_bundle, quant_bundle, recs) -> dict:
+    """accuracy_cost over several recordings, RMSEs pooled over all their predictions."""
+    parts = [accuracy_cost(fp32_bundle, quant_bundle, r) for r in recs]
+    n = np.array([p["predictions"] for p in parts], float)
+
+    def pool(key):
+        return float(np.sqrt(np.sum(n * np.array([p[key] for p in parts]) ** 2) / n.sum()))
+
+    r32, rq = pool("rmse_fp32_deg"), pool("rmse_quantized_deg")
+    return {"test": ", ".join(p["test"] for p in parts), "predictions": int(n.sum()), "rmse_fp32_deg": r32,
+            "rmse_quantized_deg": rq, "delta_rmse_deg": rq - r32,
+            "angle_dev_vs_fp32_max_deg": max(p["angle_dev_vs_fp32_max_deg"] for p in parts),
+            "angle_dev_vs_fp32_mean_deg": float(np.sum(n * [p["angle_dev_vs_fp32_mean_deg"] for p in parts]) / n.sum()),
+            "per_recording": parts}

@@ -27,7 +27,8 @@ def register(sub) -> None:
     p.add_argument("--run", help="measure a trained run (exported here) instead of random weights")
     p.add_argument("--data", help="a recording (dataset) to feed; with --run and --quantize its knee angle gives "
                                   "the accuracy cost (RMSE of float32 vs quantised against the true angle)")
-    p.add_argument("--recording", help="SUBJECT/TRIAL in --data (default: the first)")
+    p.add_argument("--recording", help="SUBJECT/TRIAL in --data (default: the first); a SUBJECT alone: latency on its "
+                                       "first trial, the accuracy cost pooled over all its trials")
     p.add_argument("--quantize", nargs="+", choices=("int8", "w8"), default=[], metavar="KIND",
                    help="also export quantised bundles (w8, int8) of the same models and measure them side by side")
     p.add_argument("--int8", action="store_true", help="same as --quantize int8")
@@ -180,12 +181,20 @@ def run(args) -> int:
     pin_one_core()
     tmp = tempfile.TemporaryDirectory(prefix="gaitcast-bench-")
     model = timing = None
-    rec = None
+    rec = test_recs = None
     if args.data:
         from gaitcast.cli.cmd_predict import _pick
         from gaitcast.data.loaders import load_dataset
 
-        rec = _pick(load_dataset(args.data), args.recording)
+        ds = load_dataset(args.data)
+        if args.recording and "/" not in args.recording:
+            test_recs = [r for r in ds.recordings if r.subject == args.recording]
+            if not test_recs:
+                raise ConfigError(f"no recording of subject {args.recording!r} in {args.data}; it holds "
+                                  + ", ".join(sorted({r.subject for r in ds.recordings})))
+        else:
+            test_recs = [_pick(ds, args.recording)]
+        rec = test_recs[0]
     if args.bundle:
         bundle = Path(args.bundle)
     elif args.run:
@@ -298,27 +307,27 @@ def run(args) -> int:
         qb = Path(tmp.name) / k
         q, _ = _cpp_hops(qb, raw, args.hops)
         q50, q99, qmax = (_pct(q["total_ns"] / 1e6, p) for p in (50, 99, 100))
-        qc50 = _pct(q["cpu_ns"] / 1e6, 50)
+        qc50, qc99 = _pct(q["cpu_ns"] / 1e6, 50), _pct(q["cpu_ns"] / 1e6, 99)
         a32 = runtime_predict(bundle, raw)["raw_angle_deg"].astype(float)
         aq = runtime_predict(qb, raw)["raw_angle_deg"].astype(float)
         dev = np.abs(aq - a32)
         qw = _weights(qb)
         quant[k] = {"hop_p50_ms": q50, "hop_p99_ms": q99, "hop_max_ms": qmax, "gain_p50": hop50 / q50,
-                    "hop_cpu_p50_ms": qc50, "gain_cpu_p50": c50 / qc50, "weights_bytes": qw,
+                    "hop_cpu_p50_ms": qc50, "hop_cpu_p99_ms": qc99, "gain_cpu_p50": c50 / qc50, "weights_bytes": qw,
                     "stages_p50_ms": {s_: _pct(q[f"{s_}_ns"] / 1e6, 50) for s_ in STAGES},
                     "angle_dev_vs_fp32_max_deg": float(dev.max()), "angle_dev_vs_fp32_mean_deg": float(dev.mean()),
                     "goals_met": {"p50 <= 1.0 ms": bool(q50 <= 1.0), "p99 <= 1.5 ms": bool(q99 <= 1.5)}}
         engines.append((f"C++ runtime, {k} (timing + model stages)", f"cpp_{k}", qw,
                         _pct(q["timing_ns"] / 1e6, 50) + _pct(q["model_ns"] / 1e6, 50)))
         print(f"{k} bundle (same models): hop p50 {q50:.3f} ms, p99 {q99:.3f} ms, max {qmax:.3f} ms -> "
-              f"{hop50 / q50:.2f}x the float32 runtime at p50 (CPU time p50 {qc50:.3f} ms, {c50 / qc50:.2f}x); "
+              f"{hop50 / q50:.2f}x the float32 runtime at p50 (CPU time p50 {qc50:.3f} ms, {c50 / qc50:.2f}x, p99 {qc99:.3f} ms); "
               f"timing {quant[k]['stages_p50_ms']['timing']:.3f} ms, model {quant[k]['stages_p50_ms']['model']:.3f} ms; "
               f"angle deviation from float32 over the recording: max {dev.max():.3f} deg, mean {dev.mean():.3f} deg"
               + ("" if args.run else " (random weights: not an accuracy figure)"))
         if rec is not None and args.run:
-            from gaitcast.quantize import accuracy_cost
+            from gaitcast.quantize import pooled_accuracy_cost
 
-            acc = accuracy_cost(bundle, qb, rec)
+            acc = pooled_accuracy_cost(bundle, qb, test_recs)
             quant[k]["accuracy"] = acc
             print(f"  accuracy on {acc['test']} ({acc['predictions']} predictions, raw model angle vs the true angle "
                   f"{man['window']['horizon']} samples ahead): RMSE float32 {acc['rmse_fp32_deg']:.3f} deg, "
