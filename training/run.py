@@ -229,7 +229,10 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
     steps["main"] = _res(train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out, resume,
                                     progress, "main", log, source_bn=name == "adabn"), len(train_ws), bs)
     if name == "adabn":
-        steps["main"]["bn_statistics"] = f"exact, over the {len(train_ws)} training windows"
+        from gaitcast.training.steps import SOURCE_BN_WINDOWS
+
+        steps["main"]["bn_statistics"] = (f"exact, over {min(len(train_ws), SOURCE_BN_WINDOWS)} of the "
+                                          f"{len(train_ws)} training windows")
     if out is not None:
         torch.save(model.state_dict(), out / "model_offline.pt")
     if ca_items and cfg["finetune"]["epochs"] > 0:

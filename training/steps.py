@@ -21,6 +21,7 @@ from gaitcast.training.masking import activation_filter, mask_slices
 from gaitcast.training.models.timing import TimingPredictor, phases_to_circle
 
 EVAL_BATCH = 256
+SOURCE_BN_WINDOWS = 8192  # AdaBN's source statistics: 8192 windows x C x T rows per BN feature
 
 
 def step_spec(cfg: dict, step: str) -> StepSpec:
@@ -178,8 +179,8 @@ def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path 
                angle_only=None):
     """Step 2 (step='main') or step 3 (step='finetune') for `model` in place. `source_bn`: before
     every validation, set the batch-norm statistics to the exact statistics of the training windows
-    (AdaBN's source model; see models/adabn.py), so validation, selection and the saved model all
-    use them. `angle_only` = the training angle's (mean, std): train on the angle alone, for windows
+    (at most SOURCE_BN_WINDOWS of them, evenly spaced; AdaBN's source model, see models/adabn.py),
+    so validation, selection and the saved model all use them. `angle_only` = the training angle's (mean, std): train on the angle alone, for windows
     without a complete gait cycle (`angle_only_loss`; filter slices at the timing predictor's phases)."""
     use_filter = bool(getattr(model, "activation_filter", False))
     predict_mask = bool(getattr(model, "predict_activation", False))
@@ -200,9 +201,11 @@ def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path 
         val = lambda m: mean_loss(m, loss_fn, tb, min(len(train_ws), 1024))  # noqa: E731
     if source_bn:
         from gaitcast.training.models.adabn import adapt_batchnorm
-        from gaitcast.training.pipeline import windowset_batches
+        from gaitcast.training.pipeline import thin, windowset_batches
 
-        plain_val, src = val, windowset_batches(train_ws, EVAL_BATCH)
+        # an evenly spaced SOURCE_BN_WINDOWS of them bound the cost on large sets (rows = B*C*T each)
+        src_ws = train_ws.subset(thin(np.arange(len(train_ws)), SOURCE_BN_WINDOWS))
+        plain_val, src = val, windowset_batches(src_ws, EVAL_BATCH)
 
         def val(m):
             adapt_batchnorm(m, src)

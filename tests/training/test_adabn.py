@@ -79,3 +79,18 @@ def test_adabn_is_not_worse_than_the_training_mean(adabn_run):
     train_mean = np.nanmean(np.concatenate([gait_labels(r).angle for r in tr]))
     rmse = float(np.sqrt(np.mean((pred - y) ** 2)))
     assert rmse <= float(np.sqrt(np.mean((train_mean - y) ** 2))), rmse
+
+
+def test_adabn_source_model_holds_the_training_windows_statistics(tiny_dataset, tiny_config):
+    from gaitcast.training import pipeline as P
+
+    cfg = tiny_config(model={"name": "adabn"})
+    ds = tiny_dataset.select(subjects=["S01", "S02"])
+    run = train_pipeline(list(ds), [], cfg, progress=False)  # no target: the offline (source) model
+    d = cfg["data"]
+    ws, _ = P.dataset_windowset(ds, cfg, "train", d["val_fraction"], d["max_windows"])
+    assert run.steps["main"]["windows"] == len(ws)
+    x = torch.from_numpy(ws.gather(np.arange(len(ws))))
+    for bn, (m, v) in zip(batchnorm_layers(run.model), bn_input_stats(run.model, x)):
+        torch.testing.assert_close(bn.running_mean.double(), m, rtol=1e-4, atol=1e-5)
+        torch.testing.assert_close(bn.running_var.double(), v, rtol=1e-4, atol=1e-5)
