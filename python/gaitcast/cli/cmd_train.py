@@ -76,5 +76,8 @@ def run(args) -> int:
     run_ = train_pipeline(train, calib, cfg, out=out, resume=args.resume, progress=not args.quiet, log=log)
     for step, res in run_.steps.items():
         print(f"{step}: {res}")
+    if args.quiet:  # otherwise already logged; a warning is never silent (run.json "warnings")
+        for w in run_.warnings:
+            print(f"warning: {w}", file=sys.stderr)
     print(f"run written to {out}")
     return 0
