@@ -157,9 +157,10 @@ def quantize_w8(onnx_bytes: bytes, block: int = W8_BLOCK, accuracy_level: int = 
 def weight_bytes(onnx_path) -> int:
     """Bytes of the constant tensors (weights) of an ONNX file: what a batch-1 run reads."""
     import onnx
+    from onnx import numpy_helper
 
     m = onnx.load(str(onnx_path))
-    return int(sum(len(t.raw_data) if t.raw_data else onnx.numpy_helper.to_array(t).nbytes for t in m.graph.initializer))
+    return int(sum(len(t.raw_data) if t.raw_data else numpy_helper.to_array(t).nbytes for t in m.graph.initializer))
 
 
 def accuracy_cost(fp32_bundle, quant_bundle, rec) -> dict:
