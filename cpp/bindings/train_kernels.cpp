@@ -8,6 +8,8 @@
 #include <string>
 #include <type_traits>
 
+#include "batch_norm_fast.hpp"
+#include "batch_norm_kernels.hpp"
 #include "conv_pool_kernels.hpp"
 
 namespace py = pybind11;
@@ -63,11 +65,11 @@ void bwd_generic(const T* x, const T* w, const T* out, const std::uint8_t* arg, 
 template <class E>
 E* buffer(const py::array& a, const char* what, std::initializer_list<long> shape, bool write) {
   if (!a.dtype().is(py::dtype::of<E>()))
-    throw py::type_error(std::string("conv_pool: ") + what + " must have dtype " +
+    throw py::type_error(std::string(what) + " must have dtype " +
                          std::string(py::str(py::dtype::of<E>())) + ", got " + std::string(py::str(a.dtype())));
   if (!(a.flags() & py::array::c_style))
-    throw py::value_error(std::string("conv_pool: ") + what + " must be C-contiguous (call .contiguous())");
-  if (write && !a.writeable()) throw py::value_error(std::string("conv_pool: ") + what + " must be writeable");
+    throw py::value_error(std::string(what) + " must be C-contiguous (call .contiguous())");
+  if (write && !a.writeable()) throw py::value_error(std::string(what) + " must be writeable");
   std::string want = "(", got = "(";
   bool ok = a.ndim() == static_cast<py::ssize_t>(shape.size());
   int d = 0;
@@ -77,7 +79,7 @@ E* buffer(const py::array& a, const char* what, std::initializer_list<long> shap
     ++d;
   }
   for (py::ssize_t i = 0; i < a.ndim(); ++i) got += std::to_string(a.shape(i)) + (i + 1 < a.ndim() ? ", " : ")");
-  if (!ok) throw py::value_error(std::string("conv_pool: ") + what + " must have shape " + want + ", got " + got);
+  if (!ok) throw py::value_error(std::string(what) + " must have shape " + want + ", got " + got);
   return static_cast<E*>(const_cast<void*>(a.data()));
 }
 
@@ -98,11 +100,11 @@ template <class T>
 void forward_t(const py::array& x, const py::array& w, const py::array& b, const py::array& out,
                const py::array& arg, long j, int p, py::object slope, bool generic) {
   const ConvPoolShape s = shape_of(x, w, j, p);
-  const T* xp = buffer<T>(x, "x", {s.n, s.t, s.fi}, false);
-  const T* wp = buffer<T>(w, "weight", {s.fo, s.fi, s.k}, false);
-  const T* bp = buffer<T>(b, "bias", {s.fo}, false);
-  T* op = buffer<T>(out, "out", {s.n, s.j, s.fo}, true);
-  auto* ap = buffer<std::uint8_t>(arg, "arg", {s.n, s.j, s.fo}, true);
+  const T* xp = buffer<T>(x, "conv_pool: x", {s.n, s.t, s.fi}, false);
+  const T* wp = buffer<T>(w, "conv_pool: weight", {s.fo, s.fi, s.k}, false);
+  const T* bp = buffer<T>(b, "conv_pool: bias", {s.fo}, false);
+  T* op = buffer<T>(out, "conv_pool: out", {s.n, s.j, s.fo}, true);
+  auto* ap = buffer<std::uint8_t>(arg, "conv_pool: arg", {s.n, s.j, s.fo}, true);
   const bool hs = !slope.is_none();
   const T sl = hs ? slope.cast<T>() : T(0);
   const Path path = path_of(s, std::is_same_v<T, float>, generic);
@@ -117,14 +119,14 @@ void backward_t(const py::array& x, const py::array& w, const py::array& out, co
                 const py::array& g, py::object dx, const py::array& dw, const py::array& db, int p,
                 py::object slope, bool generic) {
   const ConvPoolShape s = shape_of(x, w, out.ndim() == 3 ? out.shape(1) : -1, p);
-  const T* xp = buffer<T>(x, "x", {s.n, s.t, s.fi}, false);
-  const T* wp = buffer<T>(w, "weight", {s.fo, s.fi, s.k}, false);
-  const T* op = buffer<T>(out, "out", {s.n, s.j, s.fo}, false);
-  const auto* ap = buffer<std::uint8_t>(arg, "arg", {s.n, s.j, s.fo}, false);
-  const T* gp = buffer<T>(g, "grad", {s.n, s.j, s.fo}, false);
-  T* dxp = dx.is_none() ? nullptr : buffer<T>(dx.cast<py::array>(), "dx", {s.n, s.t, s.fi}, true);
-  T* dwp = buffer<T>(dw, "dw", {s.fo, s.fi, s.k}, true);
-  T* dbp = buffer<T>(db, "db", {s.fo}, true);
+  const T* xp = buffer<T>(x, "conv_pool: x", {s.n, s.t, s.fi}, false);
+  const T* wp = buffer<T>(w, "conv_pool: weight", {s.fo, s.fi, s.k}, false);
+  const T* op = buffer<T>(out, "conv_pool: out", {s.n, s.j, s.fo}, false);
+  const auto* ap = buffer<std::uint8_t>(arg, "conv_pool: arg", {s.n, s.j, s.fo}, false);
+  const T* gp = buffer<T>(g, "conv_pool: grad", {s.n, s.j, s.fo}, false);
+  T* dxp = dx.is_none() ? nullptr : buffer<T>(dx.cast<py::array>(), "conv_pool: dx", {s.n, s.t, s.fi}, true);
+  T* dwp = buffer<T>(dw, "conv_pool: dw", {s.fo, s.fi, s.k}, true);
+  T* dbp = buffer<T>(db, "conv_pool: db", {s.fo}, true);
   const bool hs = !slope.is_none();
   const T sl = hs ? slope.cast<T>() : T(0);
   const Path path = path_of(s, std::is_same_v<T, float>, generic);
@@ -132,6 +134,83 @@ void backward_t(const py::array& x, const py::array& w, const py::array& out, co
   if constexpr (std::is_same_v<T, float>)
     if (path != Path::generic) return bwd_fast(path, xp, wp, op, ap, gp, dxp, dwp, dbp, s, hs, sl);
   bwd_generic<T>(xp, wp, op, ap, gp, dxp, dwp, dbp, s, hs, sl);
+}
+
+// Batch norm: float32 with 16 channels (Table I) on AVX-512 takes the fast path, the rest the loops.
+template <class T, int C>
+GC_AVX512 void bn_fwd_avx512(const T* x, const T* g, const T* b, T* y, double* m, double* is, long r, int c, double e) {
+  gaitcast::train::batch_norm_forward<T, C>(x, g, b, y, m, is, r, c, e);
+}
+template <class T, int C>
+void bn_fwd_base(const T* x, const T* g, const T* b, T* y, double* m, double* is, long r, int c, double e) {
+  gaitcast::train::batch_norm_forward<T, C>(x, g, b, y, m, is, r, c, e);
+}
+template <class T, int C>
+GC_AVX512 void bn_bwd_avx512(const T* x, const T* g, const T* ga, const double* m, const double* is, T* dx, T* dg,
+                             T* db, long r, int c) {
+  gaitcast::train::batch_norm_backward<T, C>(x, g, ga, m, is, dx, dg, db, r, c);
+}
+template <class T, int C>
+void bn_bwd_base(const T* x, const T* g, const T* ga, const double* m, const double* is, T* dx, T* dg, T* db, long r,
+                 int c) {
+  gaitcast::train::batch_norm_backward<T, C>(x, g, ga, m, is, dx, dg, db, r, c);
+}
+
+GC_AVX512 void bn_fwd_fast(const float* x, const float* g, const float* b, float* y, double* m, double* is, long r,
+                           double e) {
+  gaitcast::train::batch_norm_forward_fast(x, g, b, y, m, is, r, e);
+}
+GC_AVX512 void bn_bwd_fast(const float* x, const float* g, const float* ga, const double* m, const double* is,
+                           float* dx, float* dg, float* db, long r) {
+  gaitcast::train::batch_norm_backward_fast(x, g, ga, m, is, dx, dg, db, r);
+}
+
+long bn_rows(const py::array& x) {
+  if (x.ndim() != 2) throw py::value_error("batch_norm: x must be (rows, channels)");
+  if (x.shape(1) < 1 || x.shape(1) > gaitcast::train::kMaxChannels)
+    throw py::value_error("batch_norm: 1 to 1024 channels");
+  if (x.shape(0) < 1) throw py::value_error("batch_norm: needs at least one row");
+  return x.shape(0);
+}
+
+template <class T>
+void bn_forward_t(const py::array& x, const py::array& ga, const py::array& be, const py::array& y,
+                  const py::array& mean, const py::array& invstd, double eps) {
+  const long R = bn_rows(x);
+  const long C = x.shape(1);
+  const T* xp = buffer<T>(x, "batch_norm: x", {R, C}, false);
+  const T* gp = buffer<T>(ga, "batch_norm: weight", {C}, false);
+  const T* bp = buffer<T>(be, "batch_norm: bias", {C}, false);
+  T* yp = buffer<T>(y, "batch_norm: out", {R, C}, true);
+  double* mp = buffer<double>(mean, "batch_norm: mean", {C}, true);
+  double* ip = buffer<double>(invstd, "batch_norm: invstd", {C}, true);
+  const int c = static_cast<int>(C);
+  py::gil_scoped_release release;
+  if constexpr (std::is_same_v<T, float>)
+    if (c == 16 && has_avx512()) return bn_fwd_fast(xp, gp, bp, yp, mp, ip, R, eps);
+  if (has_avx512()) (c == 16 ? bn_fwd_avx512<T, 16> : bn_fwd_avx512<T, 0>)(xp, gp, bp, yp, mp, ip, R, c, eps);
+  else (c == 16 ? bn_fwd_base<T, 16> : bn_fwd_base<T, 0>)(xp, gp, bp, yp, mp, ip, R, c, eps);
+}
+
+template <class T>
+void bn_backward_t(const py::array& x, const py::array& g, const py::array& ga, const py::array& mean,
+                   const py::array& invstd, py::object dx, const py::array& dg, const py::array& db) {
+  const long R = bn_rows(x);
+  const long C = x.shape(1);
+  const T* xp = buffer<T>(x, "batch_norm: x", {R, C}, false);
+  const T* gp = buffer<T>(g, "batch_norm: grad", {R, C}, false);
+  const T* wp = buffer<T>(ga, "batch_norm: weight", {C}, false);
+  const double* mp = buffer<double>(mean, "batch_norm: mean", {C}, false);
+  const double* ip = buffer<double>(invstd, "batch_norm: invstd", {C}, false);
+  T* dxp = dx.is_none() ? nullptr : buffer<T>(dx.cast<py::array>(), "batch_norm: dx", {R, C}, true);
+  T* dgp = buffer<T>(dg, "batch_norm: dweight", {C}, true);
+  T* dbp = buffer<T>(db, "batch_norm: dbias", {C}, true);
+  const int c = static_cast<int>(C);
+  py::gil_scoped_release release;
+  if constexpr (std::is_same_v<T, float>)
+    if (c == 16 && has_avx512()) return bn_bwd_fast(xp, gp, wp, mp, ip, dxp, dgp, dbp, R);
+  if (has_avx512()) (c == 16 ? bn_bwd_avx512<T, 16> : bn_bwd_avx512<T, 0>)(xp, gp, wp, mp, ip, dxp, dgp, dbp, R, c);
+  else (c == 16 ? bn_bwd_base<T, 16> : bn_bwd_base<T, 0>)(xp, gp, wp, mp, ip, dxp, dgp, dbp, R, c);
 }
 
 bool is_f64(const py::array& x) { return x.dtype().is(py::dtype::of<double>()); }
@@ -158,4 +237,22 @@ void bind_train(py::module_& m) {
         py::arg("x"), py::arg("weight"), py::arg("out"), py::arg("arg"), py::arg("grad"), py::arg("dx"),
         py::arg("dw"), py::arg("db"), py::arg("pool"), py::arg("slope"), py::arg("generic") = false,
         "Backward of conv_pool_forward: fills dx (or None), dw and db from grad = dL/dout");
+  m.def("batch_norm_forward",
+        [](const py::array& x, const py::array& w, const py::array& b, const py::array& y, const py::array& mean,
+           const py::array& invstd, double eps) {
+          if (is_f64(x)) bn_forward_t<double>(x, w, b, y, mean, invstd, eps);
+          else bn_forward_t<float>(x, w, b, y, mean, invstd, eps);
+        },
+        py::arg("x"), py::arg("weight"), py::arg("bias"), py::arg("out"), py::arg("mean"), py::arg("invstd"),
+        py::arg("eps"),
+        "Training-mode batch norm over the rows of x (rows, C): fills out and the batch's mean and 1/std "
+        "(float64, biased variance)");
+  m.def("batch_norm_backward",
+        [](const py::array& x, const py::array& g, const py::array& w, const py::array& mean, const py::array& invstd,
+           py::object dx, const py::array& dw, const py::array& db) {
+          if (is_f64(x)) bn_backward_t<double>(x, g, w, mean, invstd, dx, dw, db);
+          else bn_backward_t<float>(x, g, w, mean, invstd, dx, dw, db);
+        },
+        py::arg("x"), py::arg("grad"), py::arg("weight"), py::arg("mean"), py::arg("invstd"), py::arg("dx"),
+        py::arg("dweight"), py::arg("dbias"), "Backward of batch_norm_forward: fills dx (or None), dweight, dbias");
 }

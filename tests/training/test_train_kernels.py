@@ -94,3 +94,46 @@ def test_bad_buffers_are_named():
         K.conv_pool_forward(np.zeros((2, 40, 1), np.float32)[:, ::2], w, b, out, arg, 3, 5, 0.2)
     with pytest.raises(ValueError, match="J pooled outputs need"):
         K.conv_pool_forward(x, w, b, np.zeros((2, 4, 16), np.float32), np.zeros((2, 4, 16), np.uint8), 4, 5, 0.2)
+
+
+@pytest.mark.parametrize("C,dtype", [(16, torch.float32), (16, torch.float64), (3, torch.float64)])
+def test_channels_last_bn_matches_batchnorm1d_with_running_stats(C, dtype):
+    from gaitcast.training.models.layers import ChannelsLastBN
+
+    torch.manual_seed(C)
+    fast, ref = ChannelsLastBN(C).to(dtype), torch.nn.BatchNorm1d(C).to(dtype)
+    with torch.no_grad():
+        fast.weight.uniform_(0.5, 1.5)
+        fast.bias.uniform_(-1, 1)
+    ref.load_state_dict(fast.state_dict())
+    tol = dict(rtol=1e-4, atol=1e-4) if dtype == torch.float32 else dict(rtol=1e-10, atol=1e-10)
+    for step in range(2):
+        x = (torch.randn(6, 50, C, dtype=dtype) * 2 + 3).requires_grad_(True)  # offset: cancellation-prone
+        g = torch.randn(6, 50, C, dtype=dtype)
+        y = fast(x)
+        (y * g).sum().backward()
+        dx = x.grad
+        x.grad = None
+        yr = ref(x.reshape(-1, C)).view(x.shape)
+        (yr * g).sum().backward()
+        torch.testing.assert_close(y, yr, **tol)
+        torch.testing.assert_close(dx, x.grad, **tol)
+    for name in ("weight", "bias"):
+        torch.testing.assert_close(getattr(fast, name).grad, getattr(ref, name).grad, **tol)
+    for name in ("running_mean", "running_var", "num_batches_tracked"):
+        torch.testing.assert_close(getattr(fast, name), getattr(ref, name), **tol)
+    fast.eval(), ref.eval()
+    x = torch.randn(2, 7, C, dtype=dtype)
+    torch.testing.assert_close(fast(x), ref(x.reshape(-1, C)).view(x.shape), **tol)
+
+
+def test_batch_norm_kernel_is_accurate_where_float_sums_are_not():
+    gen = torch.Generator().manual_seed(11)
+    x = torch.randn(200_000, 16, generator=gen) * 0.01 + 100.0  # mean >> std
+    y = torch.empty_like(x)
+    mean, invstd = torch.empty(16, dtype=torch.float64), torch.empty(16, dtype=torch.float64)
+    K.batch_norm_forward(x.numpy(), torch.ones(16).numpy(), torch.zeros(16).numpy(), y.numpy(), mean.numpy(),
+                         invstd.numpy(), 1e-5)
+    xd = x.double()
+    torch.testing.assert_close(mean, xd.mean(0), rtol=1e-12, atol=0)
+    torch.testing.assert_close(invstd, (xd.var(0, unbiased=False) + 1e-5).rsqrt(), rtol=1e-6, atol=0)

@@ -219,11 +219,52 @@ class UpConvTranspose(nn.Module):
         return _UpConvFn.apply(z.contiguous(), w, self.bias, Q, S, J * S + K - 1, self.slope)
 
 
+class _BatchNormFn(torch.autograd.Function):
+    """Training-mode batch norm over the rows of (R, C) in C++ (one pass for the statistics, one to
+    normalise; two passes backward). Also returns the batch mean and biased variance (no gradient)."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias, eps: float):
+        C = x.shape[1]
+        y = torch.empty_like(x)
+        mean, invstd = torch.empty(C, dtype=torch.float64), torch.empty(C, dtype=torch.float64)
+        _kernels.batch_norm_forward(x.numpy(), weight.detach().numpy(), bias.detach().numpy(), y.numpy(),
+                                    mean.numpy(), invstd.numpy(), eps)
+        ctx.save_for_backward(x, weight, mean, invstd)
+        var = invstd.pow(-2).sub_(eps)
+        ctx.mark_non_differentiable(mean, var)
+        return y, mean, var
+
+    @staticmethod
+    def backward(ctx, gy, _gm, _gv):
+        x, weight, mean, invstd = ctx.saved_tensors
+        dx = torch.empty_like(x) if ctx.needs_input_grad[0] else None
+        dw, db = torch.empty_like(weight), torch.empty_like(weight)
+        _kernels.batch_norm_backward(x.numpy(), gy.contiguous().numpy(), weight.detach().numpy(), mean.numpy(),
+                                     invstd.numpy(), None if dx is None else dx.numpy(), dw.numpy(), db.numpy())
+        return dx, dw, db, None
+
+
 class ChannelsLastBN(nn.BatchNorm1d):
-    """BatchNorm over the last dimension of an (..., F) tensor (statistics over everything else)."""
+    """BatchNorm over the last dimension of an (..., F) tensor (statistics over everything else).
+    Batch statistics (training) run in C++ (_BatchNormFn); running statistics are updated as
+    nn.BatchNorm1d does; evaluation and export use torch's own op."""
 
     def forward(self, x):
-        return super().forward(x.reshape(-1, x.shape[-1])).view(x.shape)
+        x2 = x.reshape(-1, x.shape[-1])
+        use_batch = self.training or not self.track_running_stats
+        if (not use_batch or not self.affine or x2.shape[0] < 2 or x.dtype not in (torch.float32, torch.float64)
+                or torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()):
+            return super().forward(x2).view(x.shape)
+        y, mean, var = _BatchNormFn.apply(x2.contiguous(), self.weight, self.bias, self.eps)
+        if self.training and self.track_running_stats:
+            with torch.no_grad():
+                self.num_batches_tracked.add_(1)
+                m = (1.0 / float(self.num_batches_tracked) if self.momentum is None else self.momentum)
+                n = x2.shape[0]
+                self.running_mean.mul_(1 - m).add_(mean.to(self.running_mean.dtype), alpha=m)
+                self.running_var.mul_(1 - m).add_((var * (n / (n - 1))).to(self.running_var.dtype), alpha=m)
+        return y.view(x.shape)
 
 
 def mlp(in_features: int, hidden: tuple[int, ...], out_features: int, slope: float = 0.2) -> nn.Sequential:
