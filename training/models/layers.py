@@ -19,7 +19,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from gaitcast._core import train as _kernels
+from gaitcast.training.models.kernels import K as _kernels
+from gaitcast.training.models.kernels import keep_freed_memory
 
 
 class SpatialConv(nn.Module):
@@ -130,6 +131,8 @@ class ConvPool(nn.Module):
             return F.leaky_relu(y, self.slope) if self.slope is not None else y
         if J < 1:
             raise ValueError(f"ConvPool: input of {T} samples is shorter than kernel {K} + pool {P} - 1")
+        if self.training and torch.is_grad_enabled():
+            keep_freed_memory()
         return _ConvPoolFn.apply(x.contiguous(), self.weight, self.bias, P, J, self.slope)
 
 
