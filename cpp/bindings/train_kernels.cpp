@@ -11,6 +11,7 @@
 #include "batch_norm_fast.hpp"
 #include "batch_norm_kernels.hpp"
 #include "conv_pool_kernels.hpp"
+#include "up_conv_kernels.hpp"
 
 namespace py = pybind11;
 using gaitcast::train::ConvPoolShape;
@@ -213,6 +214,75 @@ void bn_backward_t(const py::array& x, const py::array& g, const py::array& ga, 
   else (c == 16 ? bn_bwd_base<T, 16> : bn_bwd_base<T, 0>)(xp, gp, wp, mp, ip, dxp, dgp, dbp, R, c);
 }
 
+// Upsample + transposed conv: the decoder's two layers (16 -> 16 with 9 box taps, 16 -> 1 with 10, stride
+// 5) in float32 on AVX-512 take the fast paths, the rest the generic loops.
+using gaitcast::train::UpConvShape;
+enum class UpPath { generic, wide, narrow };
+UpPath up_path_of(const UpConvShape& s, bool f32, bool generic) {
+  if (generic || !f32 || !has_avx512() || s.s != 5 || s.fi != 16) return UpPath::generic;
+  if (s.fo == 16 && s.m == 9) return UpPath::wide;
+  if (s.fo == 1 && s.m == 10) return UpPath::narrow;
+  return UpPath::generic;
+}
+GC_AVX512 void up_fwd_fast(UpPath p, const float* z, const float* box, const float* b, float* out,
+                           const UpConvShape& s, bool hs, float sl) {
+  if (p == UpPath::wide) gaitcast::train::up_conv_forward_wide<5, 9>(z, box, b, out, s, hs, sl);
+  else gaitcast::train::up_conv_forward_narrow<5, 10>(z, box, b, out, s, hs, sl);
+}
+GC_AVX512 void up_bwd_fast(UpPath p, const float* z, const float* box, const float* out, const float* g, float* dz,
+                           float* dbox, float* db, const UpConvShape& s, bool hs, float sl) {
+  if (p == UpPath::wide) gaitcast::train::up_conv_backward_wide<5, 9>(z, box, out, g, dz, dbox, db, s, hs, sl);
+  else gaitcast::train::up_conv_backward_narrow<5, 10>(z, box, out, g, dz, dbox, db, s, hs, sl);
+}
+
+UpConvShape up_shape_of(const py::array& z, const py::array& box, int stride) {
+  if (z.ndim() != 3) throw py::value_error("up_conv: z must be (N, J, F_in)");
+  if (box.ndim() != 3) throw py::value_error("up_conv: box must be (F_in, F_out, M)");
+  if (stride < 1 || box.shape(2) < stride)
+    throw py::value_error("up_conv: stride must be >= 1 and the box kernel at least as long as the stride");
+  if (z.shape(1) < 1) throw py::value_error("up_conv: z needs at least one step");
+  const long j = z.shape(1);
+  return UpConvShape{z.shape(0), j, (j - 1) * stride + static_cast<long>(box.shape(2)), static_cast<int>(z.shape(2)),
+                     static_cast<int>(box.shape(1)), static_cast<int>(box.shape(2)), stride};
+}
+
+template <class T>
+void up_forward_t(const py::array& z, const py::array& box, const py::array& b, const py::array& out, int stride,
+                  py::object slope, bool generic) {
+  const UpConvShape s = up_shape_of(z, box, stride);
+  const T* zp = buffer<T>(z, "up_conv: z", {s.n, s.j, s.fi}, false);
+  const T* wp = buffer<T>(box, "up_conv: box", {s.fi, s.fo, s.m}, false);
+  const T* bp = buffer<T>(b, "up_conv: bias", {s.fo}, false);
+  T* op = buffer<T>(out, "up_conv: out", {s.n, s.l, s.fo}, true);
+  const bool hs = !slope.is_none();
+  const T sl = hs ? slope.cast<T>() : T(0);
+  const UpPath path = up_path_of(s, std::is_same_v<T, float>, generic);
+  py::gil_scoped_release release;
+  if constexpr (std::is_same_v<T, float>)
+    if (path != UpPath::generic) return up_fwd_fast(path, zp, wp, bp, op, s, hs, sl);
+  gaitcast::train::up_conv_forward_generic<T>(zp, wp, bp, op, s, hs, sl);
+}
+
+template <class T>
+void up_backward_t(const py::array& z, const py::array& box, const py::array& out, const py::array& g, py::object dz,
+                   const py::array& dbox, const py::array& db, int stride, py::object slope, bool generic) {
+  const UpConvShape s = up_shape_of(z, box, stride);
+  const T* zp = buffer<T>(z, "up_conv: z", {s.n, s.j, s.fi}, false);
+  const T* wp = buffer<T>(box, "up_conv: box", {s.fi, s.fo, s.m}, false);
+  const T* op = buffer<T>(out, "up_conv: out", {s.n, s.l, s.fo}, false);
+  const T* gp = buffer<T>(g, "up_conv: grad", {s.n, s.l, s.fo}, false);
+  T* dzp = dz.is_none() ? nullptr : buffer<T>(dz.cast<py::array>(), "up_conv: dz", {s.n, s.j, s.fi}, true);
+  T* dwp = buffer<T>(dbox, "up_conv: dbox", {s.fi, s.fo, s.m}, true);
+  T* dbp = buffer<T>(db, "up_conv: db", {s.fo}, true);
+  const bool hs = !slope.is_none();
+  const T sl = hs ? slope.cast<T>() : T(0);
+  const UpPath path = up_path_of(s, std::is_same_v<T, float>, generic);
+  py::gil_scoped_release release;
+  if constexpr (std::is_same_v<T, float>)
+    if (path != UpPath::generic) return up_bwd_fast(path, zp, wp, op, gp, dzp, dwp, dbp, s, hs, sl);
+  gaitcast::train::up_conv_backward_generic<T>(zp, wp, op, gp, dzp, dwp, dbp, s, hs, sl);
+}
+
 bool is_f64(const py::array& x) { return x.dtype().is(py::dtype::of<double>()); }
 
 }  // namespace
@@ -255,4 +325,23 @@ void bind_train(py::module_& m) {
         },
         py::arg("x"), py::arg("grad"), py::arg("weight"), py::arg("mean"), py::arg("invstd"), py::arg("dx"),
         py::arg("dweight"), py::arg("dbias"), "Backward of batch_norm_forward: fills dx (or None), dweight, dbias");
+  m.def("up_conv_forward",
+        [](const py::array& z, const py::array& box, const py::array& b, const py::array& out, int stride,
+           py::object slope, bool generic) {
+          if (is_f64(z)) up_forward_t<double>(z, box, b, out, stride, slope, generic);
+          else up_forward_t<float>(z, box, b, out, stride, slope, generic);
+        },
+        py::arg("z"), py::arg("box"), py::arg("bias"), py::arg("out"), py::arg("stride"), py::arg("slope"),
+        py::arg("generic") = false,
+        "Stride-S transposed conv with kernel box (F_in, F_out, M) + bias + LeakyReLU(slope or None) on "
+        "channels-last z (N, J, F_in): fills out (N, (J - 1) * S + M, F_out)");
+  m.def("up_conv_backward",
+        [](const py::array& z, const py::array& box, const py::array& out, const py::array& g, py::object dz,
+           const py::array& dbox, const py::array& db, int stride, py::object slope, bool generic) {
+          if (is_f64(z)) up_backward_t<double>(z, box, out, g, dz, dbox, db, stride, slope, generic);
+          else up_backward_t<float>(z, box, out, g, dz, dbox, db, stride, slope, generic);
+        },
+        py::arg("z"), py::arg("box"), py::arg("out"), py::arg("grad"), py::arg("dz"), py::arg("dbox"), py::arg("db"),
+        py::arg("stride"), py::arg("slope"), py::arg("generic") = false,
+        "Backward of up_conv_forward: fills dz (or None), dbox and db from grad = dL/dout");
 }

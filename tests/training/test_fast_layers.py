@@ -5,7 +5,6 @@ torch = pytest.importorskip("torch")
 import torch.nn.functional as F  # noqa: E402
 
 import gaitcast  # noqa: E402,F401
-from gaitcast.training.models import layers  # noqa: E402
 from gaitcast.training.models.layers import ConvPool, UpConvTranspose  # noqa: E402
 from gaitcast.training.models.plain import PlainGaitModel, copy_into_fast  # noqa: E402
 from gaitcast.training.models.proposed import GaitModel  # noqa: E402
@@ -32,8 +31,7 @@ def test_convpool_equals_conv1d_maxpool_outputs_and_gradients(fi, fo, k, p, T, s
 
 @pytest.mark.parametrize("fi,fo,k,s,J,slope", [(16, 16, 5, 5, 11, 0.2), (16, 1, 6, 5, 59, None),
                                               (2, 3, 7, 2, 9, 0.2)])
-def test_upconvtranspose_equals_upsample_convtranspose(fi, fo, k, s, J, slope, monkeypatch):
-    monkeypatch.setattr(layers, "_CHUNK_FLOATS", 1009)  # many ragged chunks
+def test_upconvtranspose_equals_upsample_convtranspose(fi, fo, k, s, J, slope):
     torch.manual_seed(1)
     m = UpConvTranspose(fi, fo, k, s, slope).double()
     z = torch.randn(5, J, fi, dtype=torch.float64, requires_grad=True)

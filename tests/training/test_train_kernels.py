@@ -137,3 +137,50 @@ def test_batch_norm_kernel_is_accurate_where_float_sums_are_not():
     xd = x.double()
     torch.testing.assert_close(mean, xd.mean(0), rtol=1e-12, atol=0)
     torch.testing.assert_close(invstd, (xd.var(0, unbiased=False) + 1e-5).rsqrt(), rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize("fo,k,J,slope", [(16, 5, 47, 0.2), (1, 6, 239, None), (16, 5, 3, None)])
+def test_float32_up_conv_fast_paths_match_generic_and_torch(fo, k, J, slope):
+    from gaitcast.training.models.layers import UpConvTranspose
+
+    torch.manual_seed(fo + J)
+    m = UpConvTranspose(16, fo, k, 5, slope)
+    z = torch.randn(7, J, 16, requires_grad=True)
+    with torch.no_grad():
+        box = sum(F.pad(m.weight, (r, 4 - r)) for r in range(5)).contiguous()
+    L = (J - 1) * 5 + box.shape[2]
+    g = torch.randn(7, L, fo)
+    results = []
+    for generic in (False, True):
+        out = torch.empty(7, L, fo)
+        K.up_conv_forward(z.detach().numpy(), box.numpy(), m.bias.detach().numpy(), out.numpy(), 5, slope, generic)
+        dz, dbox, db = torch.empty(7, J, 16), torch.empty_like(box), torch.empty(fo)
+        K.up_conv_backward(z.detach().numpy(), box.numpy(), out.numpy(), g.numpy(), dz.numpy(), dbox.numpy(),
+                           db.numpy(), 5, slope, generic)
+        results.append((out, dz, db))
+    up = F.interpolate(z.transpose(1, 2), scale_factor=5, mode="nearest")
+    ref = F.conv_transpose1d(up, m.weight, m.bias).transpose(1, 2)
+    if slope is not None:
+        ref = F.leaky_relu(ref, slope)
+    (ref * g).sum().backward()
+    refs = (ref.detach(), z.grad, m.bias.grad)
+    for fast, slow, r in zip(results[0], results[1], refs):
+        scale = float(r.abs().max())
+        torch.testing.assert_close(fast, slow, rtol=0, atol=2e-6 * scale)
+        torch.testing.assert_close(fast, r, rtol=0, atol=2e-5 * scale)
+
+
+def test_fast_decoder_weight_gradient_matches_torch_in_float32():
+    from gaitcast.training.models.layers import UpConvTranspose
+
+    torch.manual_seed(4)
+    for fo, k, J in ((16, 5, 47), (1, 6, 239)):
+        m = UpConvTranspose(16, fo, k, 5, 0.2)
+        z = torch.randn(6, J, 16)
+        y = m(z)
+        g = torch.randn_like(y)
+        (dw,) = torch.autograd.grad((y * g).sum(), (m.weight,))
+        ref = F.leaky_relu(F.conv_transpose1d(F.interpolate(z.transpose(1, 2), scale_factor=5, mode="nearest"),
+                                              m.weight, m.bias).transpose(1, 2), 0.2)
+        (dr,) = torch.autograd.grad((ref * g).sum(), (m.weight,))
+        torch.testing.assert_close(dw, dr, rtol=0, atol=2e-5 * float(dr.abs().max()))

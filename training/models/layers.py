@@ -38,30 +38,6 @@ class SpatialConv(nn.Module):
         return torch.matmul(self.weight, x) + self.bias[:, None]
 
 
-# Rows of the pre-pool tensor handled per step: keeps each (rows, P*F_out) block inside the L2 cache,
-# so the big pre-pool tensor is never written to memory (forward or backward). Scaled by the thread
-# count: each thread gets a cache-sized share, and fewer, larger ops mean fewer thread barriers.
-_CHUNK_FLOATS = 1 << 18
-
-
-def _chunk_rows(per_row: int) -> int:
-    return max(1, _CHUNK_FLOATS // per_row)
-
-
-class _one_thread:
-    """The chunk loops run single-threaded: their ops are cache-sized, and intra-op thread barriers on
-    each of them cost more than they gain (badly so when another process holds the other core)."""
-
-    def __enter__(self):
-        self.n = torch.get_num_threads()
-        if self.n != 1:
-            torch.set_num_threads(1)
-
-    def __exit__(self, *exc):
-        if self.n != 1:
-            torch.set_num_threads(self.n)
-
-
 class _ConvPoolFn(torch.autograd.Function):
     """Fused conv + max-pool + bias + LeakyReLU in one C++ pass (gaitcast._core.train): each pooled
     output's P phases are accumulated in registers, so the P-times larger pre-pool tensor never
@@ -137,61 +113,27 @@ class ConvPool(nn.Module):
 
 
 class _UpConvFn(torch.autograd.Function):
-    """Stride-S transposed conv as a GEMM + overlap-add (+ bias, + LeakyReLU), chunked over rows so
-    the (Q*S/1)-times larger per-input contribution tensor only exists one cache-sized chunk at a time."""
+    """Stride-S transposed conv with the box-summed kernel (+ bias, + LeakyReLU) in one C++ pass each
+    way (gaitcast._core.train); LeakyReLU's backward reads the sign of its output."""
 
     @staticmethod
-    def forward(ctx, z, w, bias, Q: int, S: int, Lout: int, slope):
+    def forward(ctx, z, box, bias, S: int, slope):
         N, J, Fi = z.shape
-        Fo = bias.shape[0]
-        out = z.new_empty(N, Lout, Fo)
-        step = _chunk_rows(J * Q * S * Fo)
-        with _one_thread():
-            acc = z.new_empty(min(step, N), J + Q - 1, S, Fo)
-            for n0 in range(0, N, step):
-                n1 = min(N, n0 + step)
-                n = n1 - n0
-                y = (z[n0:n1].reshape(n * J, Fi) @ w).view(n, J, Q, S, Fo)
-                a = acc[:n]
-                a[:, :J].copy_(y[:, :, 0])
-                a[:, J:].zero_()
-                for q in range(1, Q):
-                    a[:, q:q + J] += y[:, :, q]
-                o = torch.add(a.view(n, (J + Q - 1) * S, Fo)[:, :Lout], bias, out=out[n0:n1])
-                if slope is not None:
-                    F.leaky_relu_(o, slope)
-        ctx.save_for_backward(z, w, out)
-        ctx.Q, ctx.S, ctx.slope = Q, S, slope
+        Fo, M = box.shape[1], box.shape[2]
+        out = z.new_empty(N, (J - 1) * S + M, Fo)
+        _kernels.up_conv_forward(z.numpy(), box.detach().numpy(), bias.detach().numpy(), out.numpy(), S, slope)
+        ctx.save_for_backward(z, box, out)
+        ctx.S, ctx.slope = S, slope
         return out
 
     @staticmethod
     def backward(ctx, g):
-        z, w, out = ctx.saved_tensors
-        Q, S, slope = ctx.Q, ctx.S, ctx.slope
-        N, J, Fi = z.shape
-        Lout, Fo = out.shape[1], out.shape[2]
-        g = g.contiguous()
+        z, box, out = ctx.saved_tensors
         dz = torch.empty_like(z) if ctx.needs_input_grad[0] else None
-        dw = torch.zeros_like(w)
-        db = torch.zeros(Fo, dtype=g.dtype)
-        wt = w.T
-        full = (J + Q - 1) * S
-        step = _chunk_rows(J * Q * S * Fo)
-        with _one_thread():
-            for n0 in range(0, N, step):
-                n1 = min(N, n0 + step)
-                n = n1 - n0
-                gc = g[n0:n1]
-                if slope is not None:  # LeakyReLU keeps the sign, so its output tells the branch
-                    gc = torch.ops.aten.leaky_relu_backward(gc, out[n0:n1], slope, True)
-                db += gc.sum(dim=(0, 1))
-                gp = F.pad(gc, (0, 0, 0, full - Lout)).view(n, J + Q - 1, S, Fo)
-                gy = torch.stack([gp[:, q:q + J] for q in range(Q)], dim=2).view(n * J, Q * S * Fo)
-                zc = z[n0:n1].reshape(n * J, Fi)
-                dw.addmm_(zc.T, gy)
-                if dz is not None:
-                    torch.mm(gy, wt, out=dz[n0:n1].view(n * J, Fi))
-        return dz, dw, db, None, None, None, None
+        dbox, db = torch.empty_like(box), torch.empty(box.shape[1], dtype=box.dtype)
+        _kernels.up_conv_backward(z.numpy(), box.detach().numpy(), out.numpy(), g.contiguous().numpy(),
+                                  None if dz is None else dz.numpy(), dbox.numpy(), db.numpy(), ctx.S, ctx.slope)
+        return dz, dbox, db, None, None
 
 
 class UpConvTranspose(nn.Module):
@@ -213,13 +155,9 @@ class UpConvTranspose(nn.Module):
         nn.init.uniform_(self.bias, -bound, bound)
 
     def forward(self, z):  # (N, J, F_in) -> (N, J*S + K - 1, F_out)
-        N, J, Fi = z.shape
-        S, K = self.scale, self.kernel
-        M = S + K - 1
-        box = sum(F.pad(self.weight, (r, S - 1 - r)) for r in range(S))   # (F_in, F_out, M)
-        Q = -(-M // S)                                                      # blocks of S per tap run
-        w = F.pad(box, (0, Q * S - M)).permute(0, 2, 1).reshape(Fi, -1)     # (F_in, Q*S*F_out)
-        return _UpConvFn.apply(z.contiguous(), w, self.bias, Q, S, J * S + K - 1, self.slope)
+        S = self.scale
+        box = sum(F.pad(self.weight, (r, S - 1 - r)) for r in range(S))   # (F_in, F_out, S + K - 1)
+        return _UpConvFn.apply(z.contiguous(), box.contiguous(), self.bias, S, self.slope)
 
 
 class _BatchNormFn(torch.autograd.Function):
