@@ -1,12 +1,11 @@
-"""Fast building blocks of the Table I encoder/decoder, written as matrix products on CPU.
+"""Fast building blocks of the Table I encoder/decoder for CPU training.
 
 Why: a straightforward nn.Conv2d/MaxPool2d stack spends most of its time in max_pool2d_with_indices
-and in 1-input-channel convolutions. Here every temporal conv + non-overlapping max-pool pair is one
-*polyphase* matrix product: for each pooled output j, the P pre-pool positions 5j..5j+P-1 of all
-filters are computed from the window of P+K-1 input samples in a single GEMM row, then reduced with
-`amax` (a cheap contiguous reduction). Tensors are channels-last (N, T, F) so BN is over the last
-dimension and every reshape is free. Upsample-by-S + transposed conv (the decoder) is one transposed
-conv with stride S and a box-summed kernel, again one GEMM plus an overlap-add.
+and in 1-input-channel convolutions. Here each temporal conv + non-overlapping max-pool (+ bias +
+LeakyReLU), each upsample + transposed conv (+ bias + LeakyReLU) and each training-mode batch norm
+is one C++ pass forward and one backward (gaitcast._core.train, cpp/bindings/*_kernels.hpp), called
+from custom autograd functions. Tensors are channels-last (N, T, F) with the electrodes folded into
+N, so batch norm is over the last dimension and every reshape is free.
 
 Each layer keeps its weights in the layout of the equivalent torch layer (Conv1d/ConvTranspose1d), so
 `plain.py`'s nn.Conv2d reference can be copied in and compared output for output.
