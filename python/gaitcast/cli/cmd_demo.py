@@ -13,9 +13,12 @@ def register(sub) -> None:
     p.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     p.add_argument("--link", choices=("uart", "can"), default="uart",
                    help="UART at 921600 baud or CAN (slcan) at 1 Mbit/s, both emulated")
-    p.add_argument("--quantize", choices=("none", "int8", "w8"), default="none",
-                   help="export the bundle with quantised weights (gaitcast export --quantize): about "
-                        "half the runtime's compute, which the 5 ms latency goal needs on this machine")
+    # w8 by default: the float32 hop is bound by reading 36.5 MB of weights (docs/bundle.md) and
+    # cannot meet the latency goals; w8 changes the angle by < 0.1 deg.
+    p.add_argument("--quantize", choices=("none", "int8", "w8"), default="w8",
+                   help="bundle weights (gaitcast export --quantize): w8 (default) = 8-bit block "
+                        "weights for the fully connected layers, about half the float32 compute for "
+                        "< 0.1 deg of angle; none = float32")
     p.set_defaults(func=run)
 
 
