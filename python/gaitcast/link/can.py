@@ -66,6 +66,7 @@ class CanLink(Link):
         self._outstanding: deque = deque(maxlen=256)  # (seq, t_emg_us, t_send_us, clamp bits)
         self._last_reply: mit.MotorReply | None = None
         self._last_cmd_angle: float | None = None
+        self.angle_at_enable: float | None = None   # knee angle in the last ENTER reply (deg)
         self._last_cmd_us = 0
         self._last_frame = None
         self._telemetry: list[P.Telemetry] = []
@@ -149,7 +150,8 @@ class CanLink(Link):
             raise LinkError("motor reports over-temperature: let it cool, then clear_faults()")
         self._state = P.ACTIVE
         self._outstanding.clear()
-        self._last_cmd_angle = self.map.to_knee(rep.p)  # rate-limit from the measured angle
+        self.angle_at_enable = self.map.to_knee(rep.p)
+        self._last_cmd_angle = self.angle_at_enable  # rate-limit from the measured angle
         self._last_cmd_us = now_us()
         return self._status()
 

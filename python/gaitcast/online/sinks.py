@@ -84,7 +84,7 @@ class TargetSink:
         None for UART (STATUS has no angle) and for `none`."""
         if self.link is None or not self.is_can:
             return None
-        a = getattr(self.link, "_last_cmd_angle", None)
+        a = self.link.angle_at_enable
         return None if a is None else float(a)
 
     def disable(self) -> None:
