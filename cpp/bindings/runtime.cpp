@@ -4,7 +4,10 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cstdint>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include "array_checks.hpp"
 #include "gaitcast/bundle.hpp"
@@ -158,6 +161,64 @@ void bind_runtime(py::module_& m) {
         return out;
       },
       py::arg("window"), py::arg("slice"), "x * m / (sqrt(mean(m**2)) + 1e-6) on (C, L) float32");
+
+  // Batched forms for training: every window its own subject mask and phases, the runtime's own
+  // per-window code (train/serve parity by construction), GIL released.
+  m.def(
+      "mask_slices",
+      [](py::array_t<double, py::array::c_style | py::array::forcecast> masks,
+         py::array_t<std::int64_t, py::array::c_style | py::array::forcecast> subject,
+         py::array_t<double, py::array::c_style | py::array::forcecast> ps,
+         py::array_t<double, py::array::c_style | py::array::forcecast> pe, int length) {
+        if (masks.ndim() != 3) throw py::value_error("mask_slices: masks must have shape (subjects, bins, channels)");
+        if (subject.ndim() != 1 || ps.ndim() != 1 || pe.ndim() != 1 || ps.shape(0) != subject.shape(0) ||
+            pe.shape(0) != subject.shape(0))
+          throw py::value_error("mask_slices: subject, phase_start and phase_end must be 1-D of one length");
+        if (length < 1) throw py::value_error("mask_slices: length must be >= 1");
+        const py::ssize_t S = masks.shape(0), B = subject.shape(0);
+        const int bins = static_cast<int>(masks.shape(1)), C = static_cast<int>(masks.shape(2));
+        std::vector<ActivationMask> am;
+        am.reserve(static_cast<std::size_t>(S));
+        const std::size_t per = static_cast<std::size_t>(bins) * C;
+        for (py::ssize_t k = 0; k < S; ++k)
+          am.emplace_back(std::vector<double>(masks.data() + k * per, masks.data() + (k + 1) * per), bins, C);
+        const std::int64_t* sj = subject.data();
+        for (py::ssize_t b = 0; b < B; ++b)
+          if (sj[b] < 0 || sj[b] >= S)
+            throw py::value_error("mask_slices: subject index " + std::to_string(sj[b]) + " outside 0.." +
+                                  std::to_string(S - 1));
+        py::array_t<float> out({B, static_cast<py::ssize_t>(C), static_cast<py::ssize_t>(length)});
+        float* o = out.mutable_data();
+        const double *a = ps.data(), *e = pe.data();
+        {
+          py::gil_scoped_release nogil;
+          for (py::ssize_t b = 0; b < B; ++b)
+            am[static_cast<std::size_t>(sj[b])].slice_channels_first(a[b], e[b], length,
+                                                                     o + b * static_cast<py::ssize_t>(C) * length);
+        }
+        return out;
+      },
+      py::arg("masks"), py::arg("subject"), py::arg("phase_start"), py::arg("phase_end"), py::arg("length"),
+      "mask_slice for a batch: (B, channels, length) float32, channels first");
+  m.def(
+      "activation_filter_batch",
+      [](py::array_t<float, py::array::c_style | py::array::forcecast> x,
+         py::array_t<float, py::array::c_style | py::array::forcecast> s) {
+        if (x.ndim() != 3 || s.ndim() != 3 || x.shape(0) != s.shape(0) || x.shape(1) != s.shape(1) ||
+            x.shape(2) != s.shape(2))
+          throw py::value_error("activation_filter_batch: windows and slices must both be (B, C, L) of one shape");
+        py::array_t<float> out({x.shape(0), x.shape(1), x.shape(2)});
+        const std::size_t n = static_cast<std::size_t>(x.shape(1) * x.shape(2));
+        const float *xp = x.data(), *sp = s.data();
+        float* op = out.mutable_data();
+        {
+          py::gil_scoped_release nogil;
+          for (py::ssize_t b = 0; b < x.shape(0); ++b)
+            activation_filter(xp + b * n, sp + b * n, n, op + b * n);
+        }
+        return out;
+      },
+      py::arg("windows"), py::arg("slices"), "activation_filter per window of (B, C, L) float32");
 
   py::class_<Runtime, std::shared_ptr<Runtime>>(m, "Runtime")
       .def(py::init([](const std::string& dir, const std::string& lib) {

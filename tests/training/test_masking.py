@@ -53,3 +53,33 @@ def test_timing_export_outputs_phases_in_unit_interval():
     out = TimingExport(t)(torch.randn(1, 3, 300) * 5)
     assert out.shape == (1, 2)
     assert bool(((out >= 0) & (out < 1)).all())
+
+
+def test_training_slices_are_the_runtimes_bit_for_bit():
+    """Train/serve parity: the training batch is the runtime's per-window code, not a re-derivation."""
+    from gaitcast._core import runtime as rt
+    rng = np.random.default_rng(3)
+    masks = rng.random((3, 100, 4))
+    ps, pe = rng.random(9), rng.random(9)
+    subj = rng.integers(0, 3, 9)
+    got = mask_slices(masks, subj, ps, pe, 1000).numpy()
+    for b in range(9):
+        np.testing.assert_array_equal(got[b], rt.mask_slice(masks[subj[b]], ps[b], pe[b], 1000).T)
+    x = rng.standard_normal((9, 4, 1000)).astype(np.float32)
+    filt = activation_filter(torch.from_numpy(x), torch.from_numpy(got)).numpy()
+    for b in range(9):
+        np.testing.assert_array_equal(filt[b], rt.activation_filter(x[b], got[b]))
+
+
+def test_differentiable_filter_matches_and_bad_subject_is_refused():
+    from gaitcast.training.masking import activation_filter_torch
+    rng = np.random.default_rng(4)
+    x = torch.from_numpy(rng.standard_normal((2, 3, 40)).astype(np.float32)).requires_grad_()
+    m = torch.from_numpy(rng.random((2, 3, 40)).astype(np.float32))
+    y = activation_filter(x, m)          # needs a gradient: the torch form
+    y.sum().backward()
+    assert x.grad is not None
+    np.testing.assert_allclose(y.detach().numpy(), activation_filter_torch(x.detach(), m).numpy(), rtol=0, atol=0)
+    np.testing.assert_allclose(y.detach().numpy(), activation_filter(x.detach(), m).numpy(), rtol=1e-6, atol=1e-6)
+    with pytest.raises(ValueError, match="subject index 5 outside 0..1"):
+        mask_slices(rng.random((2, 10, 3)), [5], [0.1], [0.4], 20)
