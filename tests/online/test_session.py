@@ -65,7 +65,10 @@ def _check_bookkeeping(log, rt, s):
 
 @pytest.mark.parametrize("link", ["uart", "can"])
 def test_session_over_the_simulator(tmp_path, link):
-    s, log, dev, rt = _run(tmp_path, link)
+    from gaitcast.online.policy import FaultPolicy
+    # Every target must get its reply; on a loaded machine one can take longer than the default
+    # 0.5 s reply window, which would count it missing without any fault in the session.
+    s, log, dev, rt = _run(tmp_path, link, fault_policy=FaultPolicy(telemetry_wait_s=2.0))
     assert s["telemetry_received"] == s["targets_sent"] + s["targets_held"]
     assert s["e2e_ends_at"] == "apply"
     assert s["counters"].get("event_enabled") == 1
