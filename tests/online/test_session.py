@@ -1,6 +1,7 @@
 """The online session against the simulator over UART and CAN pseudo-terminals: every target is
 sent, answered and timed, the stamps are consistent, and the safety limits hold."""
 import math
+import os
 
 import numpy as np
 import pytest
@@ -72,6 +73,8 @@ def test_session_over_the_simulator(tmp_path, link):
     assert s["telemetry_received"] == s["targets_sent"] + s["targets_held"]
     assert s["e2e_ends_at"] == "apply"
     assert s["counters"].get("event_enabled") == 1
+    if os.path.exists("/proc/stat"):        # steal accounting is reported beside the misses
+        assert s["counters"]["host_steal_ms"] >= 0
     _check_bookkeeping(log, rt, s)
     # The exoskeleton followed: its measured angle is finite and within its joint range.
     m = log.columns["measured_deg"][np.isfinite(log.columns["measured_deg"])]

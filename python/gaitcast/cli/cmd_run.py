@@ -77,6 +77,10 @@ def print_summary(s: dict, out=sys.stdout) -> None:
         print(f"  loop: {rt}{cpu}; {lp.get('cycles', 0)} cycles ({lp.get('data_wakeups', 0)} woken by "
               f"data, {lp.get('late_data', 0)} by the watchdog: data late), {lp.get('overruns', 0)} "
               f"overruns", file=out)
+    c = s["counters"]
+    if "host_steal_ms" in c:
+        loop_cpu = f", {c['loop_cpu_steal_ms']:g} ms of it on the loop's CPU" if "loop_cpu_steal_ms" in c else ""
+        print(f"  hypervisor steal during the session: {c['host_steal_ms']:g} ms{loop_cpu}", file=out)
     ev = {k[6:]: v for k, v in s["counters"].items() if k.startswith("event_")}
     if ev:
         print("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(ev.items())), file=out)

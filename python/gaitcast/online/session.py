@@ -30,6 +30,7 @@ import numpy as np
 from gaitcast.online import policy as P
 from gaitcast.online.clock import now_us, unwrap32
 from gaitcast.online.device_log import merge_device_log, read_target_log
+from gaitcast.online.host_steal import read_steal_ms, steal_between
 from gaitcast.online.latency import latency_summary
 from gaitcast.online.session_log import SessionLogWriter
 from gaitcast.errors import ConfigError
@@ -600,6 +601,7 @@ class OnlineSession:
         gc.collect()
         gc.freeze()
         gc.disable()
+        self._steal = (read_steal_ms(), None)
         loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6, queue_s=30.0,
                             realtime_priority=self.realtime_priority, lock_memory=False,
                             wake_on_data=True, cpu=self._cpus[0] if self._cpus else -1,
@@ -654,6 +656,7 @@ class OnlineSession:
                 end_reason = "stopped by signal"
         finally:
             loop.stop()
+            self._steal = (self._steal[0], read_steal_ms())
             self._disable_quietly()
             with self._lock:
                 self.state = P.SAFE
@@ -715,6 +718,9 @@ class OnlineSession:
                              if isinstance(v, (int, float))})
         except Exception:
             pass
+        steal = getattr(self, "_steal", (None, None))
+        counters.update(steal_between(steal[0], steal[1] or read_steal_ms(),
+                                      int(loop_stats.get("cpu", -1)) if loop_stats else None))
         return {
             **lat, "end_reason": end_reason,
             "targets_sent": int(self.counters["targets_sent"]),
