@@ -52,3 +52,21 @@ def test_select_unknown_subject():
     ds = Dataset([_rec()])
     with pytest.raises(DataError, match="no subject"):
         ds.select(subjects=["S9"])
+
+
+def test_regenerating_a_folder_removes_the_old_generations_files_only(tmp_path):
+    save_dataset(Dataset([_rec(trial="v2.5_t1"), _rec(trial="v3_t1")]), tmp_path)
+    (tmp_path / "notes.txt").write_text("mine")
+    save_dataset(Dataset([_rec(trial="v3_t1"), _rec(trial="v4_t1")]), tmp_path)
+    names = sorted(p.name for p in tmp_path.glob("*.npz"))
+    assert names == ["S1__v3_t1.npz", "S1__v4_t1.npz"]
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+    assert [r.trial for r in load_dataset(tmp_path)] == ["v3_t1", "v4_t1"]
+
+
+def test_unlisted_recording_files_are_named_in_a_warning(tmp_path):
+    save_dataset(Dataset([_rec()]), tmp_path)
+    np.savez_compressed(tmp_path / "S9__stray.npz", emg=np.zeros((10, 2)), angle=np.zeros(3))
+    with pytest.warns(UserWarning, match=r"1 \.npz file\(s\) not listed in manifest.json are ignored \(S9__stray.npz\)"):
+        ds = load_dataset(tmp_path)
+    assert len(ds) == 1

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -37,9 +38,15 @@ def _jsonable(v):
 
 
 def save_dataset(ds: Dataset, folder) -> Path:
-    """Write `ds` as a native dataset folder (created if missing; an existing manifest is replaced)."""
+    """Write `ds` as a native dataset folder (created if missing). An existing manifest is replaced,
+    and the recording files it listed that the new dataset does not have are removed, so a folder
+    never mixes two generations (other files are left alone)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    try:
+        old = {e["file"] for e in read_manifest(folder)["recordings"]} if (folder / MANIFEST).exists() else set()
+    except (DataError, KeyError, TypeError):
+        old = set()
     entries = []
     for rec in ds:
         name = _file_name(rec)
@@ -54,6 +61,9 @@ def save_dataset(ds: Dataset, folder) -> Path:
     tmp = folder / (MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=1) + "\n")
     tmp.replace(folder / MANIFEST)  # atomic: a crash never leaves a half-written manifest
+    for name in old - {e["file"] for e in entries}:
+        if "/" not in name and name.endswith(".npz"):
+            (folder / name).unlink(missing_ok=True)
     return folder
 
 
@@ -83,6 +93,12 @@ def read_manifest(folder) -> dict:
 def load_native(folder) -> Dataset:
     folder = Path(folder)
     m = read_manifest(folder)
+    listed = {e.get("file") for e in m.get("recordings", []) if isinstance(e, dict)}
+    extra = sorted(p.name for p in folder.glob("*.npz") if p.name not in listed)
+    if extra:
+        warnings.warn(f"{folder}: {len(extra)} .npz file(s) not listed in {MANIFEST} are ignored "
+                      f"({', '.join(extra[:3])}{', ...' if len(extra) > 3 else ''}); the manifest is the "
+                      "index: regenerate the dataset or remove them", stacklevel=2)
     recs = []
     for i, e in enumerate(m["recordings"]):
         where = f"{folder / MANIFEST} recording #{i}"
