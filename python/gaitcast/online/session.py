@@ -479,25 +479,26 @@ class OnlineSession:
         probe = self._last_measured if self._last_measured is not None else float(
             self.rt.manifest["safety"].get("hold_angle_deg", 0.0))
         self._probe_done.clear()
-        try:
-            with self._lock:   # the telemetry thread matches the reply only once the seq is known
-                seq, _ = self.sink.send(probe, 0.0, now_us() & 0xFFFFFFFF, _HELD)
-                self._probe_seqs.add(int(seq))
-        except Exception as exc:
-            self.event("angle_probe_failed", error=str(exc))
+        if not self._send_probe(probe):
             return None
         self.counters["angle_probes"] += 1
         if not self._probe_done.wait(timeout_s):
             self.event("angle_probe_failed", error=f"no TELEMETRY within {timeout_s * 1000:g} ms")
             return None
         m = self._probe_angle
+        self._send_probe(m)
+        return m, "probe telemetry"
+
+    def _send_probe(self, angle: float) -> bool:
+        """A held target whose TELEMETRY is taken as the joint's angle, not as a session row."""
         try:
-            with self._lock:
-                seq, _ = self.sink.send(m, 0.0, now_us() & 0xFFFFFFFF, _HELD)
+            with self._lock:   # the telemetry thread matches the reply only once the seq is known
+                seq, _ = self.sink.send(angle, 0.0, now_us() & 0xFFFFFFFF, _HELD)
                 self._probe_seqs.add(int(seq))
+            return True
         except Exception as exc:
             self.event("angle_probe_failed", error=str(exc))
-        return m, "probe telemetry"
+            return False
 
     def _policy_tick(self, now: int, stalled: bool) -> None:
         # A target missing for 1.5 periods is replaced by the last safe one (HOLD) well before
