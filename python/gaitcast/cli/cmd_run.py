@@ -53,6 +53,8 @@ def _link_options(items) -> dict:
 
 
 def print_summary(s: dict, out=sys.stdout) -> None:
+    from gaitcast.online.steal_attribution import steal_note
+
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
 
@@ -62,7 +64,7 @@ def print_summary(s: dict, out=sys.stdout) -> None:
           f"p99 {f(s['e2e_p99_ms'], 3)} ms, max {f(s['e2e_max_ms'], 3)} ms", file=out)
     print(f"  lead time (horizon {s['horizon_ms']:g} ms - latency): p50 {f(s['lead_time_ms'])} ms, "
           f"worst {f(s['lead_time_min_ms'])} ms", file=out)
-    print(f"  missed deadlines {s['missed_deadlines']}, send jitter |p99| "
+    print(f"  missed deadlines {s['missed_deadlines']}{steal_note(s)}, send jitter |p99| "
           f"{f(s['send_jitter_ms']['p99'], 3)} ms", file=out)
     st = s.get("stages_ms") or {}
     parts = [f"{k} {f(v.get('p50'))}/{f(v.get('p99'))}" for k, v in st.items()

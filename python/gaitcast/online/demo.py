@@ -176,6 +176,8 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
 
 
 def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
+    from gaitcast.online.steal_attribution import steal_note
+
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
 
@@ -189,7 +191,7 @@ def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
              f"p99 {f(s['e2e_p99_ms'], 3)} ms, max {f(s['e2e_max_ms'], 3)} ms")
     print_fn(f"  lead time (horizon {s['horizon_ms']:g} ms - latency): {f(s['lead_time_ms'])} ms "
              f"(worst {f(s['lead_time_min_ms'])} ms)")
-    print_fn(f"  missed deadlines {s['missed_deadlines']}; targets sent {s['targets_sent']}, "
+    print_fn(f"  missed deadlines {s['missed_deadlines']}{steal_note(s)}; targets sent {s['targets_sent']}, "
              f"telemetry received {s['telemetry_received']}; send jitter |p99| "
              f"{f(s['send_jitter_ms']['p99'], 3)} ms")
     print_fn(f"  total demo time {s['demo_seconds']} s")

@@ -46,6 +46,9 @@ def session_summary(log: SessionLog) -> dict:
         "rmse_online": acc["rmse"], "nrmse_online": acc["nrmse"], "r2_online": acc["r2"],
         "counters": log.meta.get("counters", {}),
         "events": len(log.meta.get("events", [])),
+        # Steal attribution needs the session's /proc/stat samples: kept from its closing summary.
+        **{k: v for k, v in (log.meta.get("summary") or {}).items()
+           if k.startswith("missed_deadlines_") or k == "steal_attribution"},
     }
 
 
@@ -134,6 +137,29 @@ def _figures(log: SessionLog, out: Path) -> dict[str, str]:
     return files
 
 
+def _steal_lines(s: dict) -> list[str]:
+    """Missed deadlines against hypervisor steal (docs/online.md "Missed deadlines and steal")."""
+    att = s.get("steal_attribution")
+    if att is None:
+        return []
+    cost = att.get("sampler", {})
+    lines = [f"Of these, **{s.get('missed_deadlines_during_steal', 0)}** fell where the hypervisor stole "
+             f"the loop's CPU and {s.get('missed_deadlines_during_host_steal', 0)} where it stole any CPU "
+             f"({s.get('missed_deadlines_steal_unknown', 0)} could not be placed); /proc/stat sampled every "
+             f"{_fmt(cost.get('period_ms'), 0)} ms, {cost.get('samples', 0)} samples, "
+             f"{_fmt(cost.get('cpu_ms'), 1)} ms of CPU in all.", ""]
+    misses = att.get("misses") or []
+    if misses:
+        lines += ["| kind | sample | interval (ms) | steal on the loop's CPU (ms) | steal, all CPUs (ms) |",
+                  "|---|---|---|---|---|"]
+        for m in misses[:50]:
+            span = (m["t1_us"] - m["t0_us"]) / 1000 if m.get("t0_us") is not None else None
+            lines.append(f"| {m['kind']} | {m.get('sample_index')} | {_fmt(span, 1)} | "
+                         f"{_fmt(m.get('loop_cpu_steal_ms'), 0)} | {_fmt(m.get('host_steal_ms'), 0)} |")
+        lines.append("")
+    return lines
+
+
 def write_report(session, out=None, extra_md: str = "", extra_summary: dict | None = None) -> dict:
     """Draw the figures and write report.md (and summary.json) into `out` (default: the session
     folder). Returns the summary."""
@@ -173,6 +199,7 @@ def write_report(session, out=None, extra_md: str = "", extra_summary: dict | No
         "its window's last sample arriving, never written, or a stride boundary the loop skipped). "
         f"Send jitter against the {log.period_ms:g} ms grid: |p50| {_fmt(s['send_jitter_ms']['p50'], 3)} ms, "
         f"|p99| {_fmt(s['send_jitter_ms']['p99'], 3)} ms, max {_fmt(s['send_jitter_ms']['max'], 3)} ms.", "",
+        *_steal_lines(s),
         f"![deadlines]({files['deadlines']})", "",
     ]
     ev = m.get("events", [])

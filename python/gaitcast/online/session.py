@@ -31,6 +31,7 @@ from gaitcast.online import policy as P
 from gaitcast.online.clock import now_us, unwrap32
 from gaitcast.online.device_log import merge_device_log, read_target_log
 from gaitcast.online.host_steal import read_steal_ms, steal_between
+from gaitcast.online.steal_attribution import StealSampler, attribute, attribution_summary, miss_intervals
 from gaitcast.online.latency import latency_summary
 from gaitcast.online.session_log import SessionLogWriter
 from gaitcast.errors import ConfigError
@@ -206,7 +207,7 @@ class OnlineSession:
         _, t_arr, t_hand, t_data = blocks[0] if blocks else (0, t_ready, t_ready, t_ready)
         flags = int(p["flags"])
         angle = float(p["angle_deg"])
-        row = {"t_arrival_us": t_arr, "t_handover_us": t_hand, "t_ready_us": t_ready}
+        row = {"t_arrival_us": t_arr, "t_handover_us": t_hand, "t_ready_us": t_ready, "_t_data_us": t_data}
         with self._lock:
             # Stale: its data is more than a period old, judged by when the data should have
             # arrived (a backlog released after a stall arrives "now" but is old).
@@ -603,6 +604,9 @@ class OnlineSession:
         gc.freeze()
         gc.disable()
         self._steal = (read_steal_ms(), None)
+        # Per-miss steal attribution: a SCHED_OTHER sampler off the loop's CPU (steal_attribution.py).
+        self._sampler = StealSampler(cpu=self._cpus[0] if self._cpus else None,
+                                     thread_cpus=self._cpus[1] if self._cpus else None).start()
         loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6, queue_s=30.0,
                             realtime_priority=self.realtime_priority, lock_memory=False,
                             wake_on_data=True, cpu=self._cpus[0] if self._cpus else -1,
@@ -669,6 +673,7 @@ class OnlineSession:
                 time.sleep(0.005)
             self._tele_stop.set()
             tele.join(2.0)
+            self._sampler.stop()
             with self._lock:
                 rest = list(self._pending.values())
                 self._pending.clear()
@@ -701,6 +706,17 @@ class OnlineSession:
                 f"{c['telemetry_received']:5d}  stale {c['stale']}  events "
                 f"{sum(v for k, v in c.items() if k.startswith('event_'))}")
 
+    def _steal_attribution(self, rows, missed_cycles: int, loop_stats: dict) -> dict:
+        """Which missed deadlines fell where the host stole the loop's CPU (steal_attribution.py)."""
+        sampler = getattr(self, "_sampler", None)
+        if sampler is None:
+            return {}
+        samples = sampler.samples()
+        if samples["loop_ms"] is not None and int(loop_stats.get("cpu", -1)) != sampler.cpu:
+            samples["loop_ms"] = None          # the loop was not pinned where planned: all CPUs
+        misses = miss_intervals(rows, self.period_us, self.margin_ms * 1000.0, missed_cycles)
+        return attribution_summary(attribute(misses, samples), sampler.cost())
+
     def summary(self, end_reason: str = "") -> dict:
         rows = sorted(self.rows, key=lambda r: (r.get("t_ready_us") or r.get("t_written_us") or 0))
         cols = {k: np.array([r.get(k) if r.get(k) is not None else np.nan for r in rows], dtype=float)
@@ -723,7 +739,7 @@ class OnlineSession:
         counters.update(steal_between(steal[0], steal[1] or read_steal_ms(),
                                       int(loop_stats.get("cpu", -1)) if loop_stats else None))
         return {
-            **lat, "end_reason": end_reason,
+            **lat, **self._steal_attribution(rows, missed_cycles, loop_stats), "end_reason": end_reason,
             "targets_sent": int(self.counters["targets_sent"]),
             "targets_held": int(self.counters["targets_held"]),
             "telemetry_received": int(self.counters["telemetry_received"]),
