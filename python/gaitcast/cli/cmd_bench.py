@@ -9,7 +9,7 @@ import gaitcast.bench as bench_pkg
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="run a benchmark (dsp, train, runtime, link)")
+    p = sub.add_parser("bench", help="run a benchmark (dsp, train, runtime, link, online)")
     bsub = p.add_subparsers(dest="bench", metavar="NAME")
     for info in sorted(pkgutil.iter_modules(bench_pkg.__path__), key=lambda m: m.name):
         if not info.name.startswith("_"):
