@@ -1,6 +1,7 @@
 """Per-miss steal attribution: the sampler reads /proc/stat's steal columns (a fake file here), each
 missed deadline gets its host-time interval, and the steal counted across that interval decides."""
 import os
+import time
 
 import numpy as np
 
@@ -15,42 +16,50 @@ def _write(path, total, cpu0, cpu1):
                     f"cpu1 5 0 3 50 0 0 0 {cpu1} 0 0\nintr 123\n")
 
 
-def test_sampler_reads_the_loop_cpus_steal_from_the_kept_open_file(tmp_path):
+def _run_sampler(tmp_path, stat, cpu, steps, period_s=0.005):
+    """Run the sampler process over a fake stat file, rewriting it between steps."""
+    s = StealSampler(tmp_path / "steal.txt", cpu=cpu, path=str(stat), period_s=period_s).start()
+    for values in steps:
+        _write(stat, *values)
+        time.sleep(0.15)
+    s.stop()
+    return s
+
+
+def test_sampler_process_reads_the_loop_cpus_steal_from_the_kept_open_file(tmp_path):
     stat = tmp_path / "stat"
     _write(stat, 10, 4, 6)
-    clock = iter([1000, 2000, 3000]).__next__
-    s = StealSampler(cpu=1, path=str(stat), clock=clock)
-    assert s.sample()
-    _write(stat, 13, 4, 9)            # rewritten in place: the sampler re-reads from offset 0
-    assert s.sample()
+    s = _run_sampler(tmp_path, stat, 1, [(10, 4, 6), (13, 4, 9)])   # rewritten in place: re-read at offset 0
     got = s.samples()
-    assert got["t_us"].tolist() == [1000, 2000]
-    assert got["total_ms"].tolist() == [10 * 1000 / HZ, 13 * 1000 / HZ]
-    assert got["loop_ms"].tolist() == [6 * 1000 / HZ, 9 * 1000 / HZ]
-    s.stop()                          # the closing sample
-    assert len(s.t_us) == 3 and s.cost()["samples"] == 3 and "error" not in s.cost()
+    assert got["t_us"].size >= 4 and np.all(np.diff(got["t_us"]) > 0)
+    assert set(got["total_ms"].tolist()) == {10 * 1000 / HZ, 13 * 1000 / HZ}
+    assert set(got["loop_ms"].tolist()) == {6 * 1000 / HZ, 9 * 1000 / HZ}
+    assert np.all(np.diff(got["loop_ms"]) >= 0)
+    c = s.cost()
+    assert c["samples"] == got["t_us"].size and c["cpu_ms"] > 0 and c["period_ms"] == 5.0
+    assert "error" not in c
+    # host times on the session's clock (CLOCK_MONOTONIC, µs)
+    assert abs(int(got["t_us"][-1]) - time.monotonic_ns() // 1000) < 60_000_000
+
+
+def test_sampler_of_all_cpus_only(tmp_path):
+    stat = tmp_path / "stat"
+    _write(stat, 7, 3, 4)
+    s = _run_sampler(tmp_path, stat, None, [(7, 3, 4)])
+    got = s.samples()
+    assert got["loop_ms"] is None and set(got["total_ms"].tolist()) == {7 * 1000 / HZ}
 
 
 def test_sampler_without_steal_figures_records_nothing_and_says_why(tmp_path):
     odd = tmp_path / "stat"
     odd.write_text("cpu  1 2 3\nintr 1\n")
-    s = StealSampler(cpu=0, path=str(odd))
-    assert not s.sample() and "no steal figure" in s.error
-    missing = StealSampler(cpu=None, path=str(tmp_path / "absent")).start()
+    s = StealSampler(tmp_path / "a.txt", cpu=0, path=str(odd)).start()
+    time.sleep(0.2)
+    s.stop()
+    assert s.samples()["t_us"].size == 0 and "no steal figure" in s.cost()["error"]
+    missing = StealSampler(tmp_path / "b.txt", path=str(tmp_path / "absent")).start()
     missing.stop()
     assert missing.cost()["samples"] == 0 and "cannot read" in missing.cost()["error"]
-
-
-def test_the_sampler_thread_runs_and_stops(tmp_path):
-    stat = tmp_path / "stat"
-    _write(stat, 1, 0, 1)
-    s = StealSampler(cpu=1, path=str(stat), period_s=0.005).start()
-    import time
-    time.sleep(0.1)
-    s.stop()
-    c = s.cost()
-    assert c["samples"] >= 3 and c["cpu_ms"] >= 0 and c["period_ms"] == 5.0
-    assert np.all(np.diff(s.samples()["t_us"]) >= 0)
 
 
 def _row(action, arr, ready, written=None, hand=None, data=None, idx=0):

@@ -1,9 +1,9 @@
 """Per-miss attribution of missed deadlines to hypervisor steal.
 
-A sampler thread (SCHED_OTHER, off the loop's CPU) reads /proc/stat's steal counters every
-`period_s` (20 ms) during a session: a pread of one kept-open descriptor and a parse of the first
-lines, about 5 µs of CPU and no lock the loop takes. At the end every missed deadline gets the
-steal counted on the loop's CPU and on all CPUs between the last sample before its interval began
+A sampler in a process of its own (steal_child.py: SCHED_OTHER, off the loop's CPU, so it never
+holds the session's GIL) reads /proc/stat's steal counters every `period_s` (20 ms) during a
+session: a pread of one kept-open descriptor and a parse of the cpu lines. At the end every
+missed deadline gets the steal counted on the loop's CPU and on all CPUs between the last sample before its interval began
 and the first sample `slack_s` after it ended (a stolen CPU accounts its steal only once it runs
 again, at its next tick, and /proc/stat counts in 10 ms units: steal shorter than that can go
 unseen, and the bracket can take in steal up to one sample period either side).
@@ -11,110 +11,91 @@ unseen, and the bracket can take in steal up to one sample period either side).
 from __future__ import annotations
 
 import os
-import threading
-import time
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
 from gaitcast.online.latency import missed_deadlines
 
-_FIELD_STEAL = 8   # "cpuN user nice system idle iowait irq softirq steal ..." (proc(5))
-
 
 class StealSampler:
-    """Samples (host time µs, steal of all CPUs, steal of `cpu`) from `path` on its own thread.
-    `cpu` None or < 0: the all-CPU line only. Nothing is recorded where the file has no steal."""
+    """Samples (host time µs, steal of all CPUs, steal of `cpu`) from `path` in a process of its
+    own (steal_child.py), writing to `out_file`. `cpu` None or < 0: the all-CPU line only."""
 
-    def __init__(self, cpu: int | None = None, period_s: float = 0.02, path: str = "/proc/stat",
-                 thread_cpus: set[int] | None = None, clock=None):
-        from gaitcast.online.clock import now_us
-
+    def __init__(self, out_file, cpu: int | None = None, period_s: float = 0.02, path: str = "/proc/stat",
+                 process_cpus: set[int] | None = None):
         self.cpu = cpu if cpu is not None and cpu >= 0 else None
-        self.period_s, self.path, self.thread_cpus = float(period_s), path, thread_cpus
-        self._clock = clock or now_us
-        self._keys = (b"cpu",) + ((f"cpu{self.cpu}".encode(),) if self.cpu is not None else ())
-        self.t_us: list[int] = []
-        self.total: list[int] = []
-        self.loop: list[int] = []
-        self.cpu_ns = 0           # the sampler thread's own CPU time
-        self.error = ""
-        self._stop = threading.Event()
-        self._thread = None
-        try:
-            self._fd = os.open(path, os.O_RDONLY)
-        except OSError as exc:
-            self._fd = None
-            self.error = f"cannot read {path}: {exc.strerror}"
+        self.period_s, self.path, self.process_cpus = float(period_s), path, process_cpus
+        self.out_file = Path(out_file)
         self.hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-
-    def sample(self) -> bool:
-        """Take one sample now; False (and `error` set) where the file has no steal figures."""
-        if self._fd is None:
-            return False
-        t = self._clock()
-        try:
-            head = os.pread(self._fd, 8192, 0).split(b"\n", (self.cpu or 0) + 2)
-        except OSError as exc:
-            self.error = f"cannot read {self.path}: {exc.strerror}"
-            return False
-        vals = {}
-        for ln in head:
-            parts = ln.split(None, _FIELD_STEAL + 1)
-            if parts and parts[0] in self._keys and len(parts) > _FIELD_STEAL:
-                vals[parts[0]] = int(parts[_FIELD_STEAL])
-        if len(vals) < len(self._keys):
-            self.error = f"{self.path} has no steal figure for {[k.decode() for k in self._keys]}"
-            return False
-        self.t_us.append(t)
-        self.total.append(vals[b"cpu"])
-        self.loop.append(vals[self._keys[-1]])
-        return True
-
-    def _run(self) -> None:
-        # Threads inherit the creator's policy: this one must never compete with the loop.
-        try:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-            if self.thread_cpus:
-                os.sched_setaffinity(0, self.thread_cpus)
-        except (AttributeError, OSError):
-            pass
-        c0 = time.thread_time_ns()
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            if not self.sample():
-                break
-            next_t += self.period_s
-            self._stop.wait(max(0.0, next_t - time.monotonic()))
-        self.cpu_ns = time.thread_time_ns() - c0
+        self.error = ""
+        self.cpu_ns = self.start_cpu_ns = None
+        self._proc = None
+        self._rows = None
 
     def start(self) -> "StealSampler":
-        if self._fd is not None:
-            self._thread = threading.Thread(target=self._run, name="gaitcast-steal", daemon=True)
-            self._thread.start()
+        if not os.access(self.path, os.R_OK):
+            self.error = f"cannot read {self.path}"
+            return self
+        self.out_file.parent.mkdir(parents=True, exist_ok=True)
+        self.out_file.write_text("")
+        cmd = [sys.executable, "-S", str(Path(__file__).with_name("steal_child.py")), self.path,
+               repr(self.period_s), "-" if self.cpu is None else str(self.cpu), str(self.out_file),
+               ",".join(str(c) for c in sorted(self.process_cpus or ()))]
+        try:
+            self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.PIPE)
+        except OSError as exc:
+            self.error = f"cannot start the steal sampler: {exc}"
         return self
 
     def stop(self) -> None:
-        if self._thread is not None:
-            self._stop.set()
-            self._thread.join(2.0)
-            self._thread = None
-        if self._fd is not None:
-            if not self.error:
-                self.sample()      # the closing sample brackets misses near the end
-            os.close(self._fd)
-            self._fd = None
+        p, self._proc = self._proc, None
+        if p is None:
+            return
+        p.send_signal(signal.SIGTERM)
+        try:
+            _, err = p.communicate(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            _, err = p.communicate()
+        if p.returncode not in (0, None):
+            self.error = f"steal sampler exited {p.returncode}: {err.decode(errors='replace')[-300:]}"
+
+    def _parse(self) -> list[tuple[int, int, int]]:
+        if self._rows is None:
+            rows = []
+            text = self.out_file.read_text() if self.out_file.is_file() else ""
+            for ln in text.splitlines():
+                if ln.startswith("# cpu_ns "):
+                    self.cpu_ns = int(ln.split()[2])
+                elif ln.startswith("# start_cpu_ns "):
+                    self.start_cpu_ns = int(ln.split()[2])
+                elif ln.startswith("# error"):
+                    self.error = f"{self.path}: {ln[2:]}"
+                elif ln.strip():
+                    t, a, b = ln.split()
+                    rows.append((int(t), int(a), int(b)))
+            self._rows = rows
+        return self._rows
 
     def samples(self) -> dict:
         """Recorded samples as arrays: t_us, total_ms, loop_ms (None without a loop CPU)."""
+        r = np.asarray(self._parse(), dtype=np.int64).reshape(-1, 3)
         k = 1000.0 / self.hz
-        return {"t_us": np.asarray(self.t_us, np.int64), "total_ms": np.asarray(self.total, float) * k,
-                "loop_ms": np.asarray(self.loop, float) * k if self.cpu is not None else None}
+        return {"t_us": r[:, 0], "total_ms": r[:, 1] * k, "loop_ms": r[:, 2] * k if self.cpu is not None else None}
 
     def cost(self) -> dict:
-        n = len(self.t_us)
+        """The sampler's CPU time: in all, at start-up, and per sample after start-up."""
+        n = len(self._parse())
+        run_ns = None if self.cpu_ns is None else self.cpu_ns - (self.start_cpu_ns or 0)
         return {"period_ms": self.period_s * 1000, "samples": n, "loop_cpu": self.cpu,
-                "cpu_ms": round(self.cpu_ns / 1e6, 3),
-                "cpu_us_per_sample": round(self.cpu_ns / 1e3 / n, 2) if n else None,
+                "cpu_ms": None if self.cpu_ns is None else round(self.cpu_ns / 1e6, 3),
+                "startup_cpu_ms": None if self.start_cpu_ns is None else round(self.start_cpu_ns / 1e6, 3),
+                "cpu_us_per_sample": round(run_ns / 1e3 / n, 2) if n and run_ns else None,
                 **({"error": self.error} if self.error else {})}
 
 
