@@ -227,7 +227,8 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
     log(f"step 2: {name} ({cfg['model']['variant'] if name == 'proposed' else 'baseline'}) on "
         f"{len(train_ws)} windows, validating on {len(val_ws)}")
     steps["main"] = _res(train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out, resume,
-                                    progress, "main", log, source_bn=name == "adabn"), len(train_ws), bs)
+                                    progress, "main", log, source_bn=name == "adabn",
+                                    angle_scaler=angle_scaler), len(train_ws), bs)
     if name == "adabn":
         from gaitcast.training.steps import SOURCE_BN_WINDOWS
 
@@ -297,7 +298,7 @@ def _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler, ang
         return {"skipped": True, "windows": len(cal_tr)}
     log(f"step 3: fine-tuning on {len(cal_tr)} calibration windows of {target} (labels: {labels})")
     res = train_main(model, cal_tr, cal_va, masks_t, scaler, cfg, timing, out, resume, progress, "finetune",
-                     log, angle_only=angle_only)
+                     log, angle_only=angle_only, angle_scaler=angle_scaler)
     return dict(_res(res, len(cal_tr), int(cfg["optim"]["batch_size"])), labels=labels)
 
 

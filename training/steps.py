@@ -3,7 +3,8 @@
 Step 1, timing predictor: MSE between predicted and true (cos, sin) of the window's start and end
 phase (eq. 5, on the circle). Step 2, main model: L = L1 + L2 + alpha * L3 with L1 the pattern MSE,
 L2 the amplitude (mu, sigma) MSE and L3 the activation-prediction MSE (eqs. 6-9; without A, L1 is
-the angle MSE and there is no L2; without B, no L3). Training mask slices are cut at the true phases
+the angle MSE and there is no L2; without B, no L3); switch R adds angle_weight * L4, the
+reconstructed angle's MSE (gaitcast's, not the paper's). Training mask slices are cut at the true phases
 plus a uniform random perturbation (the paper's targeted augmentation); validation slices come from
 the trained timing predictor, never from labels. Step 3: fine-tuning on the target's calibration
 windows (lr 5e-4, 10 epochs), or for AdaBN, batch-norm statistics re-estimated on them.
@@ -85,7 +86,16 @@ class Batcher:
         return batch
 
 
-def main_loss(alpha: float):
+def main_loss(alpha: float, angle_weight: float = 0.0, angle_scaler=None):
+    """L1 + L2 + alpha * L3, plus `angle_weight` * L4 for decoupled models: L4 is the MSE of the
+    reconstructed angle mu*G + sigma against the true one (both z-scored with the training angle's
+    `angle_scaler` = (mean, std)). L1 and L2 weigh an error in G alike at every phase, but the angle
+    pays it times mu; L4 weighs it as the evaluation does (gaitcast's addition, not the paper's)."""
+    beta = float(angle_weight)
+    if beta > 0 and angle_scaler is None:
+        raise ValueError("main_loss: angle_weight > 0 needs the training angle's (mean, std)")
+    am, asd = ((float(np.asarray(v).reshape(-1)[0]) for v in angle_scaler) if beta > 0 else (0.0, 1.0))
+
     def loss_fn(model, batch):
         out = model(batch["x"])
         y = batch["y"]
@@ -95,6 +105,14 @@ def main_loss(alpha: float):
             l2 = F.mse_loss(out["amplitude"], y[:, 1:3])
             loss = l1 + l2
             comps.update(L1_pattern=l1.item(), L2_amplitude=l2.item())
+            if beta > 0:
+                m, s = model.target_mean, model.target_std
+                yt = y * s + m                                   # true G, mu, sigma
+                true = yt[:, 1] * yt[:, 0] + yt[:, 2]
+                pred = model.denormalise(out)["angle"]
+                l4 = F.mse_loss((pred - am) / asd, (true - am) / asd)
+                loss = loss + beta * l4
+                comps["L4_angle"] = l4.item()
         else:
             l1 = F.mse_loss(out["angle"], y)
             loss = l1
@@ -176,7 +194,7 @@ def predict_phases(timing, ws) -> np.ndarray:
 
 def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path | None, resume: bool,
                progress: bool, step: str = "main", log=None, source_bn: bool = False,
-               angle_only=None):
+               angle_only=None, angle_scaler=None):
     """Step 2 (step='main') or step 3 (step='finetune') for `model` in place. `source_bn`: before
     every validation, set the batch-norm statistics to the exact statistics of the training windows
     (at most SOURCE_BN_WINDOWS of them, evenly spaced; AdaBN's source model, see models/adabn.py),
@@ -193,7 +211,10 @@ def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path 
     tb = Batcher(train_ws, masks_t, decouple, scaler, use_filter, predict_mask, perturb, tr_phases, ao)
     val_phases = predict_phases(timing, val_ws) if (use_filter and timing is not None and len(val_ws)) else None
     vb = Batcher(val_ws, masks_t, decouple, scaler, use_filter, predict_mask, 0.0, val_phases, ao)
-    loss_fn = angle_only_loss(angle_only if decouple else scaler) if ao else main_loss(float(cfg["main"]["alpha"]))
+    loss_fn = (angle_only_loss(angle_only if decouple else scaler) if ao else
+               main_loss(float(cfg["main"]["alpha"]),
+                         float(cfg["main"]["angle_weight"]) if getattr(model, "angle_loss", False) else 0.0,
+                         angle_scaler))
     bs = int(cfg["optim"]["batch_size"])
     if len(val_ws):
         val = lambda m: mean_loss(m, loss_fn, vb, len(val_ws))  # noqa: E731

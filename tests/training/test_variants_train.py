@@ -72,3 +72,47 @@ def test_adabn_reestimates_batchnorm_statistics(windows):
     h.remove()
     torch.testing.assert_close(model.encoder.bn1.running_mean, feats[0].mean(0), rtol=1e-4, atol=1e-4)
     assert not model.training
+
+
+def test_angle_loss_is_the_reconstructed_angle_error(windows):
+    """L4 = MSE of mu*G + sigma against the true angle, z-scored with the training angle's stats."""
+    ws, masks_t = windows
+    torch.manual_seed(0)
+    model = build_model("proposed", ws.channels, ws.length, "A")
+    t = ws.targets(True).astype(np.float64)
+    scaler = (t.mean(0), t.std(0) + 1e-6)
+    with torch.no_grad():
+        model.target_mean.copy_(torch.from_numpy(scaler[0]))
+        model.target_std.copy_(torch.from_numpy(scaler[1]))
+    model.eval()
+    b = Batcher(ws, masks_t, True, scaler)
+    batch = b(np.arange(len(ws)))
+    am, asd = float(ws.angle.mean()), float(ws.angle.std())
+    _, comps = main_loss(1.0, 0.5, (np.array([am]), np.array([asd])))(model, batch)
+    with torch.no_grad():
+        pred = model.denormalise(model(batch["x"]))["angle"].double().numpy()
+    true = ws.mu * ws.pattern + ws.sigma               # the labels' own decomposition
+    np.testing.assert_allclose(true, ws.angle, atol=1e-3)
+    expect = np.mean(((pred - am) / asd - (ws.angle - am) / asd) ** 2)
+    assert comps["L4_angle"] == pytest.approx(expect, rel=1e-4)
+    assert "L4_angle" not in main_loss(1.0)(model, batch)[1]     # default: the paper's loss
+    with pytest.raises(ValueError, match="angle_weight"):
+        main_loss(1.0, 0.5)
+
+
+def test_switch_r_turns_on_the_angle_loss_and_needs_decoupling():
+    from gaitcast.errors import ConfigError
+    from gaitcast.evaluation.models import normalise_variant
+    from gaitcast.training.models import Variant
+
+    assert Variant.parse("A,B,C,R") == Variant(True, True, True, True)
+    assert str(Variant.parse("rca")) == "A,C,R"
+    assert Variant.parse("A,B,C").R is False                      # the paper's model by default
+    assert build_model("proposed", 4, 1000, "A,R").angle_loss is True
+    assert build_model("proposed", 4, 1000, "A,B,C").angle_loss is False
+    assert normalise_variant("proposed", "rab") == "ABR"
+    for bad in ("BR", "R"):
+        with pytest.raises(ConfigError, match="needs A"):
+            Variant.parse(bad)
+        with pytest.raises(ConfigError, match="needs A"):
+            normalise_variant("proposed", bad)

@@ -1,6 +1,6 @@
 """The networks: one per file. `build_model(name, channels, length, variant)` is the registry.
 
-Names: "proposed" (GaitModel with the A/B/C switches of `variant`), "stcnn" (the paper's baseline),
+Names: "proposed" (GaitModel with the A/B/C/R switches of `variant`), "stcnn" (the paper's baseline),
 "lstm", "tcn", "transformer", "timesnet", "adabn" (stcnn + batch-norm re-estimation at step 3).
 """
 from __future__ import annotations
@@ -14,11 +14,13 @@ MODELS = ("proposed", "stcnn", "lstm", "tcn", "transformer", "timesnet", "adabn"
 
 @dataclass(frozen=True)
 class Variant:
-    """Switches of the proposed model: A decoupling, B activation prediction, C activation filter."""
+    """Switches of the proposed model: A decoupling, B activation prediction, C activation filter
+    (the paper's Table V), and R, gaitcast's own: the reconstructed-angle loss L4 (needs A)."""
 
     A: bool = True
     B: bool = True
     C: bool = True
+    R: bool = False
 
     @classmethod
     def parse(cls, text) -> "Variant":
@@ -28,14 +30,17 @@ class Variant:
         s = str(text).upper().replace(",", "").replace(" ", "").replace("+", "")
         if s in ("", "NONE", "-"):
             return cls(False, False, False)
-        bad = set(s) - set("ABC")
+        bad = set(s) - set("ABCR")
         if bad:
-            raise ConfigError(f"variant {text!r}: unknown switch(es) {sorted(bad)}; use letters A, B, C "
-                              "(e.g. 'A,B,C' or 'A,C'), or 'none'")
-        return cls("A" in s, "B" in s, "C" in s)
+            raise ConfigError(f"variant {text!r}: unknown switch(es) {sorted(bad)}; use letters A, B, C, R "
+                              "(e.g. 'A,B,C' or 'A,C,R'), or 'none'")
+        if "R" in s and "A" not in s:
+            raise ConfigError(f"variant {text!r}: R (the loss on the reconstructed angle mu*G + sigma) needs "
+                              "A (decoupling); add A or drop R")
+        return cls("A" in s, "B" in s, "C" in s, "R" in s)
 
     def __str__(self) -> str:
-        return ",".join(k for k in "ABC" if getattr(self, k)) or "none"
+        return ",".join(k for k in "ABCR" if getattr(self, k)) or "none"
 
 
 def build_model(name: str, channels: int, length: int, variant="A,B,C"):
@@ -44,7 +49,8 @@ def build_model(name: str, channels: int, length: int, variant="A,B,C"):
         from gaitcast.training.models.proposed import GaitModel
 
         v = Variant.parse(variant)
-        return GaitModel(channels, length, decouple=v.A, predict_activation=v.B, activation_filter=v.C)
+        return GaitModel(channels, length, decouple=v.A, predict_activation=v.B, activation_filter=v.C,
+                         angle_loss=v.R)
     if name == "stcnn":
         from gaitcast.training.models.stcnn import SpatioTemporalCNN as M
     elif name == "adabn":

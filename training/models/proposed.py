@@ -6,6 +6,8 @@ Switches (the paper's ablation, Table V):
     B predict_activation  on: activation decoder predicts the window's mask slice (B, C, L)
     C activation_filter   on: the input window is multiplied by its mask slice / RMS(slice) before
                               the encoder (done by the data pipeline / runtime; no weights here)
+    R angle_loss          (gaitcast's, needs A) training adds L4, the error of the reconstructed
+                              angle mu*G + sigma (steps.main_loss); same network, same outputs
 
     input                      (B, C, L)              (B, 8, 1200)
     encoder                    (B, C*T2*16)           (B, 6016)
@@ -29,8 +31,11 @@ from gaitcast.training.models.layers import mlp
 
 class GaitModel(nn.Module):
     def __init__(self, channels: int, length: int, decouple: bool = True,
-                 predict_activation: bool = True, activation_filter: bool = True):
+                 predict_activation: bool = True, activation_filter: bool = True, angle_loss: bool = False):
         super().__init__()
+        if angle_loss and not decouple:
+            raise ValueError("angle_loss (switch R) needs decouple (switch A)")
+        self.angle_loss = bool(angle_loss)
         self.channels, self.length = channels, length
         self.decouple, self.predict_activation = bool(decouple), bool(predict_activation)
         self.activation_filter = bool(activation_filter)

@@ -24,7 +24,7 @@ from gaitcast.errors import ConfigError
 
 TORCH_MODELS = ("proposed", "baseline", "lstm", "tcn", "transformer", "timesnet", "adabn")
 BUILTIN = {"mean": "gaitcast.evaluation.ridge:fit_mean", "ridge": "gaitcast.evaluation.ridge:fit_ridge"}
-VARIANT_LETTERS = "ABC"
+VARIANT_LETTERS = "ABCR"
 
 
 @dataclass
@@ -63,8 +63,9 @@ def resolve(name: str) -> Callable[[FitTask], Fitted]:
 
 
 def normalise_variant(model: str, variant) -> str:
-    """Variants are subsets of the switches A, B, C written in order ("ABC", "AC", ...; "none" for
-    none); only the proposed model has them, every other model is "-"."""
+    """Variants are subsets of the switches A, B, C (the paper's) and R (gaitcast's reconstructed-angle
+    loss, needs A) written in order ("ABC", "AC", "ABCR", ...; "none" for none); only the proposed
+    model has them, every other model is "-"."""
     if model != "proposed":
         return "-"
     v = str(variant if variant is not None else "ABC").strip().upper()
@@ -72,7 +73,9 @@ def normalise_variant(model: str, variant) -> str:
         return "none"
     bad = sorted(set(v) - set(VARIANT_LETTERS))
     if bad:
-        raise ConfigError(f"variant {variant!r}: unknown switch(es) {bad}; use letters from A, B, C or 'none'")
+        raise ConfigError(f"variant {variant!r}: unknown switch(es) {bad}; use letters from A, B, C, R or 'none'")
+    if "R" in v and "A" not in v:
+        raise ConfigError(f"variant {variant!r}: R (the reconstructed-angle loss) needs A (decoupling); add A")
     return "".join(c for c in VARIANT_LETTERS if c in v)
 
 
