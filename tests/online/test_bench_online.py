@@ -47,7 +47,7 @@ def test_bench_online_over_uart_prints_and_writes_consistent_figures(tmp_path):
     assert t0 <= t1 and len(m["load_avg_start"]) == 3 and len(m["load_avg_end"]) == 3
     assert m["loop_cpu"] == s["loop"]["cpu"] and m["loop_realtime"] == bool(s["loop"]["realtime"])
     # per-miss steal attribution, with its sampler's cost
-    for k in ("during_steal", "during_host_steal", "steal_unknown"):
+    for k in ("during_steal", "during_host_steal", "during_stall", "unexplained", "steal_unknown"):
         assert 0 <= s[f"missed_deadlines_{k}"] <= s["missed_deadlines"]
     assert len(s["steal_attribution"]["misses"]) == s["missed_deadlines"]
     assert s["steal_attribution"]["sampler"]["samples"] >= 1

@@ -12,8 +12,12 @@ HZ = os.sysconf("SC_CLK_TCK")
 
 
 def _write(path, total, cpu0, cpu1):
-    path.write_text(f"cpu  10 0 5 100 0 0 0 {total} 0 0\ncpu0 5 0 2 50 0 0 0 {cpu0} 0 0\n"
-                    f"cpu1 5 0 3 50 0 0 0 {cpu1} 0 0\nintr 123\n")
+    """Rewrite in place with fixed-width numbers (never truncated: the sampler keeps it open)."""
+    text = (f"cpu  10 0 5 100 0 0 0 {total:6d} 0 0\ncpu0 5 0 2 50 0 0 0 {cpu0:6d} 0 0\n"
+            f"cpu1 5 0 3 50 0 0 0 {cpu1:6d} 0 0\nintr 123\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    os.pwrite(fd, text, 0)
+    os.close(fd)
 
 
 def _run_sampler(tmp_path, stat, cpu, steps, period_s=0.005):
@@ -37,7 +41,7 @@ def test_sampler_process_reads_the_loop_cpus_steal_from_the_kept_open_file(tmp_p
     assert np.all(np.diff(got["loop_ms"]) >= 0)
     c = s.cost()
     assert c["samples"] == got["t_us"].size and c["cpu_ms"] > 0 and c["period_ms"] == 5.0
-    assert "error" not in c
+    assert "error" not in c and c["policy"] in ("SCHED_FIFO 1", "SCHED_OTHER")
     # host times on the session's clock (CLOCK_MONOTONIC, µs)
     assert abs(int(got["t_us"][-1]) - time.monotonic_ns() // 1000) < 60_000_000
 
@@ -99,9 +103,12 @@ def test_attribute_counts_steal_across_each_bracket():
               {"kind": "stale", "t0_us": 110_000, "t1_us": 150_000},   # other CPU only
               {"kind": "skipped", "t0_us": float("nan"), "t1_us": float("nan")},
               {"kind": "late", "t0_us": -5, "t1_us": 10}]              # before the first sample
-    a = attribute(misses, samples, slack_us=20_000)
+    a = attribute(misses, samples, slack_us=20_000, period_us=20_000)
     assert [(x["loop_cpu_steal_ms"], x["host_steal_ms"], x["steal"]) for x in a] == [
         (30.0, 40.0, True), (0.0, 0.0, False), (0.0, 10.0, False), (None, None, None), (None, None, None)]
+    # the third bracket (100 -> 200 ms) has a 100 ms hole in the samples: a stall; the others not
+    assert [(x["sampler_gap_ms"], x["stall"]) for x in a] == [
+        (20.0, False), (20.0, False), (100.0, True), (None, None), (None, None)]
     # without the loop's CPU (not pinned), all CPUs decide
     b = attribute(misses[:3], {**samples, "loop_ms": None})
     assert [x["steal"] for x in b] == [True, False, True]
@@ -111,17 +118,20 @@ def test_attribute_counts_steal_across_each_bracket():
 
 
 def test_summary_fields_and_the_printed_note():
-    att = [{"kind": "late", "sample_index": 1, "t0_us": 1.0, "t1_us": 2.0, "loop_cpu_steal_ms": 30.0,
-            "host_steal_ms": 40.0, "steal": True},
-           {"kind": "stale", "sample_index": 2, "t0_us": 3.0, "t1_us": 4.0, "loop_cpu_steal_ms": 0.0,
-            "host_steal_ms": 10.0, "steal": False},
-           {"kind": "skipped", "sample_index": None, "t0_us": float("nan"), "t1_us": float("nan"),
-            "loop_cpu_steal_ms": None, "host_steal_ms": None, "steal": None}]
-    s = attribution_summary(att, {"samples": 5}, keep=2)
+    def miss(kind, loop, host, steal, stall):
+        return {"kind": kind, "sample_index": 1, "t0_us": 1.0, "t1_us": 2.0, "loop_cpu_steal_ms": loop,
+                "host_steal_ms": host, "steal": steal, "sampler_gap_ms": 20.0, "stall": stall}
+
+    att = [miss("late", 30.0, 40.0, True, False), miss("stale", 0.0, 10.0, False, False),
+           miss("stale", 0.0, 0.0, False, True), miss("late", 0.0, 0.0, False, False),
+           {**miss("skipped", None, None, None, None), "t0_us": float("nan"), "t1_us": float("nan")}]
+    s = attribution_summary(att, {"samples": 5}, keep=4)
     assert (s["missed_deadlines_during_steal"], s["missed_deadlines_during_host_steal"],
-            s["missed_deadlines_steal_unknown"]) == (1, 2, 1)
-    assert len(s["steal_attribution"]["misses"]) == 2 and s["steal_attribution"]["misses_left_out"] == 1
+            s["missed_deadlines_during_stall"], s["missed_deadlines_unexplained"],
+            s["missed_deadlines_steal_unknown"]) == (1, 2, 1, 1, 1)
+    assert len(s["steal_attribution"]["misses"]) == 4 and s["steal_attribution"]["misses_left_out"] == 1
     assert s["steal_attribution"]["misses"][0]["t0_us"] == 1
-    note = steal_note({"missed_deadlines": 3, **s})
-    assert note == " (1 while the hypervisor stole the loop's CPU, 2 with steal on any CPU, 1 not placed)"
+    note = steal_note({"missed_deadlines": 5, **s})
+    assert note == (" (1 while the hypervisor stole the loop's CPU, 2 with steal on any CPU, 1 in a stall "
+                    "of the sampler's CPU; 1 with neither, 1 not placed)")
     assert steal_note({"missed_deadlines": 0, **s}) == ""

@@ -168,8 +168,9 @@ def _report(fig: dict, s: dict, print_fn=print) -> None:
     c = s["counters"]
     samp = (s.get("steal_attribution") or {}).get("sampler", {})
     print_fn(f"hypervisor steal: {c.get('host_steal_ms', 'n/a')} ms on all CPUs, {c.get('loop_cpu_steal_ms', 'n/a')} ms "
-             f"on the loop's CPU (sampler: {samp.get('samples', 0)} samples every {samp.get('period_ms', 'n/a')} ms, "
-             f"{samp.get('cpu_us_per_sample', 'n/a')} us of CPU each)")
+             f"on the loop's CPU; sampler {samp.get('policy') or 'n/a'} on CPUs {samp.get('cpus')}: "
+             f"{samp.get('samples', 0)} samples every {samp.get('period_ms', 'n/a')} ms, "
+             f"{samp.get('cpu_us_per_sample', 'n/a')} us of CPU each, longest gap {samp.get('max_gap_ms', 'n/a')} ms")
     r = fig["reference"]
     print_fn(f"reference, same process, just before: bare hop ({r['hops']} back to back on CPU {r['cpu']}) "
              f"p50 {_fmt(r['p50'])} ms, p99 {_fmt(r['p99'])} ms, max {_fmt(r['max'])} ms")

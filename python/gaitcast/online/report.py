@@ -144,18 +144,21 @@ def _steal_lines(s: dict) -> list[str]:
         return []
     cost = att.get("sampler", {})
     lines = [f"Of these, **{s.get('missed_deadlines_during_steal', 0)}** fell where the hypervisor stole "
-             f"the loop's CPU and {s.get('missed_deadlines_during_host_steal', 0)} where it stole any CPU "
+             f"the loop's CPU, {s.get('missed_deadlines_during_host_steal', 0)} where it stole any CPU, "
+             f"{s.get('missed_deadlines_during_stall', 0)} in a stall of the sampler's CPU (no sample for "
+             f"20 ms past its period) and {s.get('missed_deadlines_unexplained', 0)} with neither "
              f"({s.get('missed_deadlines_steal_unknown', 0)} could not be placed); /proc/stat sampled every "
-             f"{_fmt(cost.get('period_ms'), 0)} ms, {cost.get('samples', 0)} samples, "
-             f"{_fmt(cost.get('cpu_ms'), 1)} ms of CPU in all.", ""]
+             f"{_fmt(cost.get('period_ms'), 0)} ms ({cost.get('policy') or 'n/a'}), {cost.get('samples', 0)} "
+             f"samples, {_fmt(cost.get('cpu_ms'), 1)} ms of CPU in all.", ""]
     misses = att.get("misses") or []
     if misses:
-        lines += ["| kind | sample | interval (ms) | steal on the loop's CPU (ms) | steal, all CPUs (ms) |",
-                  "|---|---|---|---|---|"]
+        lines += ["| kind | sample | interval (ms) | steal on the loop's CPU (ms) | steal, all CPUs (ms) | "
+                  "longest sampler gap (ms) |", "|---|---|---|---|---|---|"]
         for m in misses[:50]:
             span = (m["t1_us"] - m["t0_us"]) / 1000 if m.get("t0_us") is not None else None
             lines.append(f"| {m['kind']} | {m.get('sample_index')} | {_fmt(span, 1)} | "
-                         f"{_fmt(m.get('loop_cpu_steal_ms'), 0)} | {_fmt(m.get('host_steal_ms'), 0)} |")
+                         f"{_fmt(m.get('loop_cpu_steal_ms'), 0)} | {_fmt(m.get('host_steal_ms'), 0)} | "
+                         f"{_fmt(m.get('sampler_gap_ms'), 1)} |")
         lines.append("")
     return lines
 

@@ -715,7 +715,7 @@ class OnlineSession:
         if samples["loop_ms"] is not None and int(loop_stats.get("cpu", -1)) != sampler.cpu:
             samples["loop_ms"] = None          # the loop was not pinned where planned: all CPUs
         misses = miss_intervals(rows, self.period_us, self.margin_ms * 1000.0, missed_cycles)
-        return attribution_summary(attribute(misses, samples), sampler.cost())
+        return attribution_summary(attribute(misses, samples, period_us=sampler.period_s * 1e6), sampler.cost())
 
     def summary(self, end_reason: str = "") -> dict:
         rows = sorted(self.rows, key=lambda r: (r.get("t_ready_us") or r.get("t_written_us") or 0))

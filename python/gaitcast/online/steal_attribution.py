@@ -6,7 +6,11 @@ session: a pread of one kept-open descriptor and a parse of the cpu lines. At th
 missed deadline gets the steal counted on the loop's CPU and on all CPUs between the last sample before its interval began
 and the first sample `slack_s` after it ended (a stolen CPU accounts its steal only once it runs
 again, at its next tick, and /proc/stat counts in 10 ms units: steal shorter than that can go
-unseen, and the bracket can take in steal up to one sample period either side).
+unseen, and the bracket can take in steal up to one sample period either side). A gap between
+samples longer than the period by 20 ms or more marks a stall: the sampler's CPU (the reader's,
+the telemetry thread's and the simulator's) was unavailable to a SCHED_FIFO task, which steal
+accounting does not always count (a vCPU held in the host on a page fault; non-preemptible
+kernel work, this kernel runs `preempt=none`).
 """
 from __future__ import annotations
 
@@ -26,11 +30,13 @@ class StealSampler:
     own (steal_child.py), writing to `out_file`. `cpu` None or < 0: the all-CPU line only."""
 
     def __init__(self, out_file, cpu: int | None = None, period_s: float = 0.02, path: str = "/proc/stat",
-                 process_cpus: set[int] | None = None):
+                 process_cpus: set[int] | None = None, fifo_priority: int = 1):
         self.cpu = cpu if cpu is not None and cpu >= 0 else None
         self.period_s, self.path, self.process_cpus = float(period_s), path, process_cpus
         self.out_file = Path(out_file)
         self.hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        self.fifo_priority = int(fifo_priority)
+        self.policy = ""
         self.error = ""
         self.cpu_ns = self.start_cpu_ns = None
         self._proc = None
@@ -44,7 +50,7 @@ class StealSampler:
         self.out_file.write_text("")
         cmd = [sys.executable, "-S", str(Path(__file__).with_name("steal_child.py")), self.path,
                repr(self.period_s), "-" if self.cpu is None else str(self.cpu), str(self.out_file),
-               ",".join(str(c) for c in sorted(self.process_cpus or ()))]
+               ",".join(str(c) for c in sorted(self.process_cpus or ())), str(self.fifo_priority)]
         try:
             self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                           stderr=subprocess.PIPE)
@@ -72,6 +78,8 @@ class StealSampler:
             for ln in text.splitlines():
                 if ln.startswith("# cpu_ns "):
                     self.cpu_ns = int(ln.split()[2])
+                elif ln.startswith("# policy "):
+                    self.policy = ln[len("# policy "):].strip()
                 elif ln.startswith("# start_cpu_ns "):
                     self.start_cpu_ns = int(ln.split()[2])
                 elif ln.startswith("# error"):
@@ -92,10 +100,12 @@ class StealSampler:
         """The sampler's CPU time: in all, at start-up, and per sample after start-up."""
         n = len(self._parse())
         run_ns = None if self.cpu_ns is None else self.cpu_ns - (self.start_cpu_ns or 0)
-        return {"period_ms": self.period_s * 1000, "samples": n, "loop_cpu": self.cpu,
+        return {"period_ms": self.period_s * 1000, "samples": n, "loop_cpu": self.cpu, "policy": self.policy,
+                "cpus": sorted(self.process_cpus) if self.process_cpus else None,
                 "cpu_ms": None if self.cpu_ns is None else round(self.cpu_ns / 1e6, 3),
                 "startup_cpu_ms": None if self.start_cpu_ns is None else round(self.start_cpu_ns / 1e6, 3),
                 "cpu_us_per_sample": round(run_ns / 1e3 / n, 2) if n and run_ns else None,
+                "max_gap_ms": round(float(np.max(np.diff(self.samples()["t_us"]))) / 1000, 1) if n > 1 else None,
                 **({"error": self.error} if self.error else {})}
 
 
@@ -136,17 +146,22 @@ def miss_intervals(rows: list[dict], period_us: float, margin_us: float, skipped
     return out
 
 
-def attribute(misses: list[dict], samples: dict, slack_us: float = 20_000) -> list[dict]:
+def attribute(misses: list[dict], samples: dict, slack_us: float = 20_000, period_us: float = 20_000,
+              stall_ms: float = 20.0) -> list[dict]:
     """Each miss with `loop_cpu_steal_ms` / `host_steal_ms` counted over its bracket of samples
-    (None where it has no interval or no sample before it began) and `steal` (True: the loop's CPU
-    was stolen; all CPUs where the loop's CPU is unknown; None: not known)."""
+    (None where it has no interval or no sample before it began), `steal` (True: the loop's CPU
+    was stolen; all CPUs where the loop's CPU is unknown; None: not known), `sampler_gap_ms` (the
+    longest time between two samples in the bracket) and `stall` (that gap exceeded the sampling
+    period by `stall_ms` or more: the sampler's CPU was unavailable to it, at SCHED_FIFO 1 a stall
+    that steal accounting did not count, e.g. a vCPU held in the host, or non-preemptible kernel
+    work)."""
     t = samples.get("t_us")
     t = np.zeros(0, np.int64) if t is None else np.asarray(t)
     tot, loop = samples.get("total_ms"), samples.get("loop_ms")
     out = []
     for m in misses:
         m = dict(m)
-        m["loop_cpu_steal_ms"] = m["host_steal_ms"] = m["steal"] = None
+        m["loop_cpu_steal_ms"] = m["host_steal_ms"] = m["steal"] = m["sampler_gap_ms"] = m["stall"] = None
         t0, t1 = m["t0_us"], m["t1_us"]
         i = int(np.searchsorted(t, t0, side="right")) - 1 if t.size and t0 == t0 else -1
         if i >= 0:
@@ -156,6 +171,9 @@ def attribute(misses: list[dict], samples: dict, slack_us: float = 20_000) -> li
                 m["loop_cpu_steal_ms"] = round(float(loop[j] - loop[i]), 1)
             ref = m["loop_cpu_steal_ms"] if loop is not None else m["host_steal_ms"]
             m["steal"] = bool(ref > 0)
+            gap = float(np.max(np.diff(t[i:j + 1]))) / 1000.0 if j > i else 0.0
+            m["sampler_gap_ms"] = round(gap, 1)
+            m["stall"] = bool(gap - period_us / 1000.0 >= stall_ms)
         out.append(m)
     return out
 
@@ -170,6 +188,9 @@ def attribution_summary(attributed: list[dict], cost: dict, keep: int = 200) -> 
     return {
         "missed_deadlines_during_steal": n(lambda m: m["steal"] is True),
         "missed_deadlines_during_host_steal": n(lambda m: (m["host_steal_ms"] or 0) > 0),
+        "missed_deadlines_during_stall": n(lambda m: m.get("stall") is True),
+        "missed_deadlines_unexplained": n(lambda m: m["steal"] is False and not m["host_steal_ms"]
+                                          and m.get("stall") is False),
         "missed_deadlines_steal_unknown": n(lambda m: m["steal"] is None),
         "steal_attribution": {"sampler": cost, "misses": clean,
                               **({"misses_left_out": len(attributed) - keep} if len(attributed) > keep else {})},
@@ -182,5 +203,7 @@ def steal_note(s: dict) -> str:
         return ""
     unknown = s.get("missed_deadlines_steal_unknown", 0)
     return (f" ({s['missed_deadlines_during_steal']} while the hypervisor stole the loop's CPU, "
-            f"{s.get('missed_deadlines_during_host_steal', 0)} with steal on any CPU"
+            f"{s.get('missed_deadlines_during_host_steal', 0)} with steal on any CPU, "
+            f"{s.get('missed_deadlines_during_stall', 0)} in a stall of the sampler's CPU; "
+            f"{s.get('missed_deadlines_unexplained', 0)} with neither"
             + (f", {unknown} not placed" if unknown else "") + ")")
