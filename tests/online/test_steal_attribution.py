@@ -67,7 +67,7 @@ def test_sampler_without_steal_figures_records_nothing_and_says_why(tmp_path):
 
 
 def _row(action, arr, ready, written=None, hand=None, data=None, idx=0):
-    return {"action": action, "sample_index": idx, "t_arrival_us": arr, "t_handover_us": hand or arr + 10,
+    return {"action": action, "sample_index": idx, "compute_us": 2000, "t_arrival_us": arr, "t_handover_us": hand or arr + 10,
             "t_ready_us": ready, "t_written_us": written, "_t_data_us": data if data is not None else arr}
 
 
@@ -87,6 +87,7 @@ def test_miss_intervals_cover_late_stale_and_skipped_boundaries():
     assert kinds == ["late", "stale", "late", "skipped", "skipped", "skipped", "skipped"]
     assert (m[0]["t0_us"], m[0]["t1_us"]) == (50_000, 101_500)
     assert (m[1]["t0_us"], m[1]["t1_us"]) == (120_000, 190_000)      # from when the data was due
+    assert m[1]["data_late_ms"] == 30.0 and m[0]["data_late_ms"] == 0.0
     # the overrun row places floor((122.39 - 55) / 50) + 1 = 2 of the 4 skipped boundaries; the
     # 51.5 ms row (over a period, under period + margin) is no overrun; two stay without a time
     assert [x["sample_index"] for x in m[3:]] == [4, 4, None, None]

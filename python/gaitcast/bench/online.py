@@ -162,6 +162,12 @@ def _report(fig: dict, s: dict, print_fn=print) -> None:
     from gaitcast.online.steal_attribution import steal_note
 
     print_fn(f"missed deadlines {s['missed_deadlines']}{steal_note(s)}")
+    for m in ((s.get("steal_attribution") or {}).get("misses") or [])[:10]:
+        span = None if m.get("t0_us") is None else (m["t1_us"] - m["t0_us"]) / 1000
+        print_fn(f"  {m['kind']:7s} sample {m.get('sample_index')}: {_fmt(span, 1)} ms, data late "
+                 f"{_fmt(m.get('data_late_ms'), 1)} ms, hop {_fmt(m.get('compute_ms'), 1)} ms; steal "
+                 f"{_fmt(m.get('loop_cpu_steal_ms'), 0)} ms on the loop's CPU, {_fmt(m.get('host_steal_ms'), 0)} "
+                 f"ms in all; longest sampler gap {_fmt(m.get('sampler_gap_ms'), 1)} ms")
     j = s["send_jitter_ms"]
     print_fn(f"send jitter vs the {s['period_ms']:g} ms grid: |p50| {_fmt(j['p50'])} ms, |p99| {_fmt(j['p99'])} ms, "
              f"max {_fmt(j['max'])} ms")

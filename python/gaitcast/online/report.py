@@ -152,11 +152,12 @@ def _steal_lines(s: dict) -> list[str]:
              f"samples, {_fmt(cost.get('cpu_ms'), 1)} ms of CPU in all.", ""]
     misses = att.get("misses") or []
     if misses:
-        lines += ["| kind | sample | interval (ms) | steal on the loop's CPU (ms) | steal, all CPUs (ms) | "
-                  "longest sampler gap (ms) |", "|---|---|---|---|---|---|"]
+        lines += ["| kind | sample | interval (ms) | data late (ms) | hop compute (ms) | steal on the loop's "
+                  "CPU (ms) | steal, all CPUs (ms) | longest sampler gap (ms) |", "|---|---|---|---|---|---|---|---|"]
         for m in misses[:50]:
             span = (m["t1_us"] - m["t0_us"]) / 1000 if m.get("t0_us") is not None else None
             lines.append(f"| {m['kind']} | {m.get('sample_index')} | {_fmt(span, 1)} | "
+                         f"{_fmt(m.get('data_late_ms'), 1)} | {_fmt(m.get('compute_ms'), 1)} | "
                          f"{_fmt(m.get('loop_cpu_steal_ms'), 0)} | {_fmt(m.get('host_steal_ms'), 0)} | "
                          f"{_fmt(m.get('sampler_gap_ms'), 1)} |")
         lines.append("")

@@ -130,8 +130,11 @@ def miss_intervals(rows: list[dict], period_us: float, margin_us: float, skipped
             continue
         t0 = np.nanmin([f(r, "t_arrival_us"), f(r, "_t_data_us")])
         t1 = np.nanmax([f(r, "t_written_us"), f(r, "t_ready_us"), t0 + period_us])
+        # where the time went: the block's lateness (the reader's CPU, the source) and the hop
         out.append({"kind": "stale" if r.get("action") == "stale" else "late",
-                    "sample_index": r.get("sample_index"), "t0_us": t0, "t1_us": t1})
+                    "sample_index": r.get("sample_index"), "t0_us": t0, "t1_us": t1,
+                    "data_late_ms": round((f(r, "t_arrival_us") - t0) / 1000, 2),
+                    "compute_ms": round(f(r, "compute_us") / 1000, 2)})
     left = int(skipped)
     for r in timed:
         if left <= 0:
@@ -140,9 +143,11 @@ def miss_intervals(rows: list[dict], period_us: float, margin_us: float, skipped
         if run_us > period_us + margin_us:
             k = min(left, int((run_us - period_us - margin_us) // period_us) + 1)
             out += [{"kind": "skipped", "sample_index": r.get("sample_index"),
-                     "t0_us": f(r, "t_handover_us"), "t1_us": f(r, "t_handover_us") + run_us}] * k
+                     "t0_us": f(r, "t_handover_us"), "t1_us": f(r, "t_handover_us") + run_us,
+                     "data_late_ms": None, "compute_ms": round(f(r, "compute_us") / 1000, 2)}] * k
             left -= k
-    out += [{"kind": "skipped", "sample_index": None, "t0_us": np.nan, "t1_us": np.nan}] * left
+    out += [{"kind": "skipped", "sample_index": None, "t0_us": np.nan, "t1_us": np.nan,
+             "data_late_ms": None, "compute_ms": None}] * left
     return out
 
 
