@@ -604,14 +604,14 @@ class OnlineSession:
         gc.freeze()
         gc.disable()
         self._steal = (read_steal_ms(), None)
-        # Per-miss steal attribution: a SCHED_OTHER sampler off the loop's CPU (steal_attribution.py).
-        self._sampler = StealSampler(self.log.folder / "steal.txt", cpu=self._cpus[0] if self._cpus else None,
-                                     process_cpus=self._cpus[1] if self._cpus else None).start()
         loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6, queue_s=30.0,
                             realtime_priority=self.realtime_priority, lock_memory=False,
                             wake_on_data=True, cpu=self._cpus[0] if self._cpus else -1,
                             watchdog_margin_s=self.margin_ms / 1000.0)
         self._loop = loop
+        # Per-miss steal attribution: a sampler process off the loop's CPU (steal_attribution.py).
+        self._sampler = StealSampler(self.log.folder / "steal.txt", cpu=self._cpus[0] if self._cpus else None,
+                                     process_cpus=self._cpus[1] if self._cpus else None).start()
         self._tele_stop = threading.Event()
         tele = threading.Thread(target=self._telemetry_loop, name="gaitcast-telemetry", daemon=True)
         tele.start()
