@@ -33,6 +33,9 @@ def register(sub) -> None:
     p.add_argument("--data", help="dataset folder to replay (default: a synthetic recording made for the bundle)")
     p.add_argument("--recording", help="SUBJECT/TRIAL in --data (default: its first recording)")
     p.add_argument("--ref-hops", type=int, default=400, help="hops for the bare-hop reference (default 400)")
+    p.add_argument("--keep-cpus-awake", action="store_true",
+                   help="a SCHED_IDLE busy loop on every CPU during the session, so a VM's idle vCPUs never halt "
+                        "(their wake-up is the host's, uncounted as steal; docs/online.md)")
     p.add_argument("--out", help="keep the session log, device logs and report.md here (default: a temporary folder)")
     add_json_arg(p)
     p.set_defaults(func=run)
@@ -119,6 +122,7 @@ def _machine(label: str) -> dict:
 
 
 def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
+    from gaitcast.online.keep_awake import KeepAwake
     from gaitcast.online.session import OnlineSession
     from gaitcast.online.simulator import SimOptions, SimulatorProcess
     from gaitcast.online.sinks import TargetSink
@@ -126,13 +130,19 @@ def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
 
     sim = SimulatorProcess(folder / "device", SimOptions(link=args.link))   # the demo's simulator
     sink = None
+    awake = KeepAwake().start() if args.keep_cpus_awake else None
     try:
         sink = TargetSink(sim.sink_spec, can_log=folder / "session" / "can.log" if args.link == "can" else None)
         session = OnlineSession(rt, ReplaySource(rec, speed=1.0), sink, folder / "session",
                                 duration_s=args.duration, device_log=sim.target_log,
-                                meta={"command": "gaitcast " + " ".join(sys.argv[1:]), "recording": rec.key})
+                                meta={"command": "gaitcast " + " ".join(sys.argv[1:]), "recording": rec.key,
+                                      "keep_cpus_awake": awake.cpus if awake else []})
         s = session.run()
+        if awake is not None:
+            s["keep_cpus_awake"] = {"cpus": awake.cpus, "running_at_end": awake.running}
     finally:
+        if awake is not None:
+            awake.stop()
         if sink is not None:
             sink.close()
         device = sim.stop()
@@ -151,7 +161,8 @@ def _report(fig: dict, s: dict, print_fn=print) -> None:
              f"-> {' '.join(map(str, m['load_avg_end']))}, {m['cpus']} CPUs; loop "
              + (f"SCHED_FIFO {m['loop_priority']}" if m["loop_realtime"] else f"not real-time ({m['loop_realtime_note']})")
              + (f" on CPU {m['loop_cpu']}" if m["loop_cpu"] >= 0 else " (not pinned)")
-             + f"; simulator {m['simulator_realtime'] or 'SCHED_FIFO 70'}")
+             + f"; simulator {m['simulator_realtime'] or 'SCHED_FIFO 70'}"
+             + (f"; SCHED_IDLE spinners on CPUs {m['keep_cpus_awake']}" if m["keep_cpus_awake"] else ""))
     print_fn(f"{'stage':8s} {'n':>6s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}")
     for name, st in s["stages_ms"].items():
         print_fn(f"{name:8s} {st['n']:6d} {_fmt(st['p50']):>8s} {_fmt(st['p99']):>8s} {_fmt(st['max']):>8s}")
@@ -226,7 +237,8 @@ def run(args) -> int:
         "machine": {**start, **end, "cpus": os.cpu_count(), "loop_cpu": int(lp.get("cpu", -1)),
                     "loop_realtime": bool(lp.get("realtime")), "loop_priority": lp.get("policy_priority"),
                     "loop_realtime_note": lp.get("realtime_note", ""), "threads": s.get("threads", {}),
-                    "simulator_realtime": sim_rt},
+                    "simulator_realtime": sim_rt,
+                    "keep_cpus_awake": (s.get("keep_cpus_awake") or {}).get("cpus", [])},
         "reference": ref,
         "ratio_total_p99_to_hop_p99": total_p99 / ref["p99"] if ref["p99"] > 0 else math.nan,
         "ratio_compute_p99_to_hop_p99": compute_p99 / ref["p99"] if ref["p99"] > 0 else math.nan,

@@ -30,6 +30,9 @@ def register(sub) -> None:
                         "runs that cycle without it (default 5 ms; the loop wakes on the block "
                         "itself, so the margin adds no latency)")
     p.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO")
+    p.add_argument("--keep-cpus-awake", action="store_true",
+                   help="a SCHED_IDLE busy loop on every CPU during the session, so a virtual machine's idle "
+                        "vCPUs never halt (waking them is the host's, uncounted as steal; docs/online.md)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
 
@@ -100,7 +103,7 @@ def run(args) -> int:
     source = open_source(args.source, lsl_config=args.lsl_config)
     log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
     Path(log).mkdir(parents=True, exist_ok=True)
-    sink = sim = None
+    sink = sim = awake = None
     device_log = args.device_log
     try:
         spec = args.sink
@@ -121,10 +124,16 @@ def run(args) -> int:
                                 realtime_priority=0 if args.no_realtime else 80,
                                 progress=None if args.quiet else (lambda line: print(line, flush=True)),
                                 meta={"command": " ".join(sys.argv)})
+        if args.keep_cpus_awake:
+            from gaitcast.online.keep_awake import KeepAwake
+
+            awake = KeepAwake().start()
         print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "
               f"{args.sink}; log {log}", flush=True)
         s = session.run()
     finally:
+        if awake is not None:
+            awake.stop()
         if sink is not None:
             sink.close()
         if sim is not None:
