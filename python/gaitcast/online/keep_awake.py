@@ -1,11 +1,12 @@
 """Keep a virtual machine's CPUs from halting while a session runs.
 
-On a VM an idle vCPU halts (HLT exits to the host); waking it again for the next timer is up to the
-host, and on this machine that took up to 255 ms at times with no steal counted (docs/online.md
-"Measured with `gaitcast bench online`"). A busy loop at SCHED_IDLE on each CPU means the vCPUs
-never halt: every thread of the session (and any other process) still preempts it at once, and
-time the host takes is then counted as steal. The price is CPU time: the spinners use whatever
-the CPUs would otherwise idle away (SCHED_IDLE yields to even nice 19 work almost entirely).
+On a VM an idle vCPU halts (HLT exits to the host), and waking it again is up to the host. A busy
+loop at SCHED_IDLE on each CPU means the vCPUs never halt: every thread of the session (and any
+other process) still preempts it at once, a wake-up no longer waits for the host to resume a
+halted vCPU, and the time the host takes a running vCPU away is counted as steal. It does not
+remove the host's stalls (docs/online.md, "Measured with `gaitcast bench online`": ten minutes
+over UART with it still had 7 misses). The price is CPU time: the spinners use whatever the CPUs
+would otherwise idle away (SCHED_IDLE yields to even nice 19 work almost entirely).
 """
 from __future__ import annotations
 
