@@ -87,8 +87,8 @@ def test_nan_loss_stops_with_message_and_keeps_last_checkpoint(tmp_path, tiny_da
 
     real = steps.main_loss
 
-    def poisoned(alpha):
-        fn = real(alpha)
+    def poisoned(*args):
+        fn = real(*args)
         calls = {"n": 0}
 
         def loss_fn(model, batch):
