@@ -72,3 +72,19 @@ def test_results_doc_from_a_real_run(multi_trial, tmp_path):
     assert f"{ridge['rmse']['mean']:.2f} ({ridge['rmse']['std']:.2f})" in text  # the run's number, verbatim
     assert "gaitcast evaluate x" in text and "Hand-written findings." in text
     assert (out.parent / "results" / "run1_fig7_curves.png").exists()
+
+
+def test_threshold_table_uses_the_k_where_the_thresholds_ran():
+    """A grid with every model at k = 0..3 but the threshold study at k = 1 only (the synthetic run):
+    the models' main k is 3, Table VI must still show the k = 1 study."""
+    r = hand_results()
+    r["cells"] = [c for c in r["cells"] if not (c["target_trials"] == 0 and c["threshold"] == "q1")]
+    for k in (2, 3):
+        r["cells"].append(cell("baseline", "-", k, "-", [10, 11, 12, 13, 14, 15]))
+        r["cells"].append(cell("proposed", "ABC", k, "mean", [8, 9, 10, 11, 12, 13]))
+        r["cells"].append(cell("lstm", "-", k, "-", [9, 9, 9, 9, 9, 9]))
+    v = report.View(r)
+    assert v.k_main == 3 and v.k_thresholds == 1
+    titles = dict(report.sections(v))
+    assert "Table VI analogue: activation thresholds (proposed ABC, k = 1)" in titles
+    assert "| Q1 |" in titles["Table VI analogue: activation thresholds (proposed ABC, k = 1)"]

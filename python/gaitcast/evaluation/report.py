@@ -112,6 +112,13 @@ class View:
             return c
         return None
 
+    @property
+    def k_thresholds(self) -> int:
+        """The k where the threshold study ran: most thresholds of the main variant (k_main on a tie)."""
+        n = {k: len({c["threshold"] for c in self.cells if c["model"] == "proposed" and c["k"] == k
+                     and c["variant"] == self.main_variant}) for k in self.ks}
+        return max(self.ks, key=lambda k: (n[k], k == self.k_main, k)) if self.ks else self.k_main
+
     def ref(self, k):
         return self.find(self.reference, k)
 
@@ -339,7 +346,8 @@ def sections(v: View, store=None, fig_dir: Path | None = None) -> list[tuple[str
                 out.append((f"Models at k = {kk}", table_models(v, kk)))
     out.append((f"Table III analogue: per subject and speed (k = {k})", table_subject_speed(v, k)))
     out.append(("Table V analogue: ablation (switches A/B/C) × target trials k", table_ablation(v)))
-    out.append((f"Table VI analogue: activation thresholds (proposed {v.main_variant}, k = {k})", table_thresholds(v, k)))
+    kt = v.k_thresholds
+    out.append((f"Table VI analogue: activation thresholds (proposed {v.main_variant}, k = {kt})", table_thresholds(v, kt)))
     out.append((f"Table VII analogue: decoupled components (k = {k})", table_components(v, k)))
     out.append((f"Errors near peaks and valleys (k = {k})", table_extrema(v, k)))
     if store is not None and fig_dir is not None:
