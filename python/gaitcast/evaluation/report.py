@@ -345,7 +345,7 @@ def sections(v: View, store=None, fig_dir: Path | None = None) -> list[tuple[str
             if kk != k:
                 out.append((f"Models at k = {kk}", table_models(v, kk)))
     out.append((f"Table III analogue: per subject and speed (k = {k})", table_subject_speed(v, k)))
-    out.append(("Table V analogue: ablation (switches A/B/C) × target trials k", table_ablation(v)))
+    out.append(("Table V analogue: ablation (switches A/B/C; R is gaitcast's) × target trials k", table_ablation(v)))
     kt = v.k_thresholds
     out.append((f"Table VI analogue: activation thresholds (proposed {v.main_variant}, k = {kt})", table_thresholds(v, kt)))
     out.append((f"Table VII analogue: decoupled components (k = {k})", table_components(v, k)))
