@@ -108,6 +108,10 @@ def validate(cfg: dict) -> None:
         raise ConfigError(f"data.val_fraction must be in [0, 0.9), got {cfg['data']['val_fraction']}")
     if cfg["optim"]["batch_size"] < 2:
         raise ConfigError("optim.batch_size must be >= 2 (batch norm needs two windows)")
+    w = cfg["main"]["angle_weight"]
+    if not (w >= 0 and w < float("inf")):
+        raise ConfigError(f"main.angle_weight must be a finite number >= 0 (weight of L4 in variants with R), "
+                          f"got {w}")
     for t in ("timing", "main", "finetune"):
         if cfg[t]["epochs"] < 0:
             raise ConfigError(f"{t}.epochs must be >= 0")

@@ -132,6 +132,11 @@ def test_unknown_config_key_names_the_valid_ones():
         load_config(overrides={"mian": {"epochs": 3}})
     with pytest.raises(ConfigError, match="unknown switch"):
         load_config(overrides={"model": {"variant": "A,D"}})
+    with pytest.raises(ConfigError, match="needs A"):
+        load_config(overrides={"model": {"variant": "B,C,R"}})
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match=r"main\.angle_weight must be a finite number >= 0"):
+            load_config(overrides={"main": {"angle_weight": bad}})
 
 
 def test_channel_mismatch_between_recordings_and_with_the_model(finished_run, tiny_dataset, tiny_config):
