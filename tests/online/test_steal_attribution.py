@@ -6,7 +6,7 @@ import time
 import numpy as np
 
 from gaitcast.online.steal_attribution import (StealSampler, attribute, attribution_summary,
-                                               miss_intervals, steal_note)
+                                               miss_intervals, session_steal, steal_note)
 
 HZ = os.sysconf("SC_CLK_TCK")
 
@@ -44,6 +44,17 @@ def test_sampler_process_reads_the_loop_cpus_steal_from_the_kept_open_file(tmp_p
     assert "error" not in c and c["policy"] in ("SCHED_FIFO 1", "SCHED_OTHER")
     # host times on the session's clock (CLOCK_MONOTONIC, µs)
     assert abs(int(got["t_us"][-1]) - time.monotonic_ns() // 1000) < 60_000_000
+
+
+def test_session_steal_is_the_first_to_last_sample_difference(tmp_path):
+    stat = tmp_path / "stat"
+    _write(stat, 10, 4, 6)
+    s = _run_sampler(tmp_path, stat, 1, [(10, 4, 6), (38, 4, 34)])
+    d = session_steal(s.samples())
+    assert d == {"host_steal_ms": round(28 * 1000 / HZ, 1), "loop_cpu_steal_ms": round(28 * 1000 / HZ, 1)}
+    assert session_steal({**s.samples(), "loop_ms": None}) == {"host_steal_ms": round(28 * 1000 / HZ, 1)}
+    assert session_steal(None) == {}
+    assert session_steal({"t_us": np.array([5]), "total_ms": np.array([1.0]), "loop_ms": None}) == {}
 
 
 def test_sampler_of_all_cpus_only(tmp_path):

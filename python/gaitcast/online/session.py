@@ -30,8 +30,8 @@ import numpy as np
 from gaitcast.online import policy as P
 from gaitcast.online.clock import now_us, unwrap32
 from gaitcast.online.device_log import merge_device_log, read_target_log
-from gaitcast.online.host_steal import read_steal_ms, steal_between
-from gaitcast.online.steal_attribution import StealSampler, attribute, attribution_summary, miss_intervals
+from gaitcast.online.steal_attribution import (StealSampler, attribute, attribution_summary, miss_intervals,
+                                               session_steal)
 from gaitcast.online.latency import latency_summary
 from gaitcast.online.session_log import SessionLogWriter
 from gaitcast.errors import ConfigError
@@ -603,7 +603,6 @@ class OnlineSession:
         gc.collect()
         gc.freeze()
         gc.disable()
-        self._steal = (read_steal_ms(), None)
         loop = self.rt.loop(sink=self._on_prediction, period_s=self.period_us / 1e6, queue_s=30.0,
                             realtime_priority=self.realtime_priority, lock_memory=False,
                             wake_on_data=True, cpu=self._cpus[0] if self._cpus else -1,
@@ -661,7 +660,6 @@ class OnlineSession:
                 end_reason = "stopped by signal"
         finally:
             loop.stop()
-            self._steal = (self._steal[0], read_steal_ms())
             self._disable_quietly()
             with self._lock:
                 self.state = P.SAFE
@@ -706,16 +704,23 @@ class OnlineSession:
                 f"{c['telemetry_received']:5d}  stale {c['stale']}  events "
                 f"{sum(v for k, v in c.items() if k.startswith('event_'))}")
 
-    def _steal_attribution(self, rows, missed_cycles: int, loop_stats: dict) -> dict:
-        """Which missed deadlines fell where the host stole the loop's CPU (steal_attribution.py)."""
+    def _steal_samples(self, loop_stats: dict) -> dict | None:
+        """The steal sampler's recording (steal_attribution.py); None without a sampler."""
         sampler = getattr(self, "_sampler", None)
         if sampler is None:
-            return {}
+            return None
         samples = sampler.samples()
         if samples["loop_ms"] is not None and int(loop_stats.get("cpu", -1)) != sampler.cpu:
             samples["loop_ms"] = None          # the loop was not pinned where planned: all CPUs
+        return samples
+
+    def _steal_attribution(self, rows, missed_cycles: int, samples: dict | None) -> dict:
+        """Which missed deadlines fell where the host stole the loop's CPU (steal_attribution.py)."""
+        if samples is None:
+            return {}
         misses = miss_intervals(rows, self.period_us, self.margin_ms * 1000.0, missed_cycles)
-        return attribution_summary(attribute(misses, samples, period_us=sampler.period_s * 1e6), sampler.cost())
+        return attribution_summary(attribute(misses, samples, period_us=self._sampler.period_s * 1e6),
+                                   self._sampler.cost())
 
     def summary(self, end_reason: str = "") -> dict:
         rows = sorted(self.rows, key=lambda r: (r.get("t_ready_us") or r.get("t_written_us") or 0))
@@ -735,11 +740,10 @@ class OnlineSession:
                              if isinstance(v, (int, float))})
         except Exception:
             pass
-        steal = getattr(self, "_steal", (None, None))
-        counters.update(steal_between(steal[0], steal[1] or read_steal_ms(),
-                                      int(loop_stats.get("cpu", -1)) if loop_stats else None))
+        samples = self._steal_samples(loop_stats)
+        counters.update(session_steal(samples))
         return {
-            **lat, **self._steal_attribution(rows, missed_cycles, loop_stats), "end_reason": end_reason,
+            **lat, **self._steal_attribution(rows, missed_cycles, samples), "end_reason": end_reason,
             "targets_sent": int(self.counters["targets_sent"]),
             "targets_held": int(self.counters["targets_held"]),
             "telemetry_received": int(self.counters["telemetry_received"]),

@@ -109,6 +109,19 @@ class StealSampler:
                 **({"error": self.error} if self.error else {})}
 
 
+def session_steal(samples: dict | None) -> dict:
+    """Steal over the whole sampled session: `host_steal_ms` (all CPUs) and, where the loop's CPU
+    was sampled, `loop_cpu_steal_ms`. Empty with fewer than two samples."""
+    t = None if samples is None else samples.get("t_us")
+    if t is None or len(t) < 2:
+        return {}
+    tot, loop = samples["total_ms"], samples.get("loop_ms")
+    res = {"host_steal_ms": round(float(tot[-1] - tot[0]), 1)}
+    if loop is not None:
+        res["loop_cpu_steal_ms"] = round(float(loop[-1] - loop[0]), 1)
+    return res
+
+
 def miss_intervals(rows: list[dict], period_us: float, margin_us: float, skipped: int) -> list[dict]:
     """Every missed deadline the summary counts, with the host-time interval it belongs to:
     late or unsent targets (sent or stale rows, as `latency_summary` counts them) from when their
