@@ -86,6 +86,11 @@ class Batcher:
         return batch
 
 
+def _mean_std(scaler) -> tuple[float, float]:
+    """A one-target scaler (mean, std), arrays or numbers, as two floats."""
+    return tuple(float(np.asarray(v).reshape(-1)[0]) for v in scaler)
+
+
 def main_loss(alpha: float, angle_weight: float = 0.0, angle_scaler=None):
     """L1 + L2 + alpha * L3, plus `angle_weight` * L4 for decoupled models: L4 is the MSE of the
     reconstructed angle mu*G + sigma against the true one (both z-scored with the training angle's
@@ -94,7 +99,7 @@ def main_loss(alpha: float, angle_weight: float = 0.0, angle_scaler=None):
     beta = float(angle_weight)
     if beta > 0 and angle_scaler is None:
         raise ValueError("main_loss: angle_weight > 0 needs the training angle's (mean, std)")
-    am, asd = ((float(np.asarray(v).reshape(-1)[0]) for v in angle_scaler) if beta > 0 else (0.0, 1.0))
+    am, asd = _mean_std(angle_scaler) if beta > 0 else (0.0, 1.0)
 
     def loss_fn(model, batch):
         out = model(batch["x"])
@@ -129,7 +134,7 @@ def angle_only_loss(angle_scaler):
     """Step 3 on windows without a complete gait cycle: MSE of the reconstructed angle (mu*G + sigma
     for decoupled models) against the true angle, both z-scored with the training angle's (mean,
     std). G, mu, sigma and the mask slice are undefined there, so L2 and L3 are not used."""
-    m, s = (float(np.asarray(v).reshape(-1)[0]) for v in angle_scaler)
+    m, s = _mean_std(angle_scaler)
 
     def loss_fn(model, batch):
         out = model(batch["x"])
