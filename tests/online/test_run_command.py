@@ -39,8 +39,9 @@ def test_sigterm_then_restart(tmp_path):
         assert "session:" in out and "end-to-end latency" in out
         meta = json.loads((tmp_path / "s1" / "session.json").read_text())
         assert meta["summary"]["end_reason"] == "stopped by signal"
-        assert len(load_session(tmp_path / "s1")) == meta["summary"]["targets_sent"] + \
-            meta["summary"]["stale"] + meta["summary"]["targets_held"] > 0
+        sm = meta["summary"]
+        assert len(load_session(tmp_path / "s1")) == sm["targets_sent"] + sm["stale"] + sm["targets_held"] + \
+            sm["not_sent_safe"] > 0
         # The device was left disabled (IDLE), not tracking a last target.
         link = open_link(sim.sink_spec)
         assert link.get_status().state == 0

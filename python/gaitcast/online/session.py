@@ -221,6 +221,7 @@ class OnlineSession:
                 self._send(row, angle, flags)
             else:
                 row["action"] = "safe"
+                self.counters["not_sent_safe"] += 1
                 if self.state == P.SAFE and not (flags & _NOT_CLEAN):
                     self._want_enable = True     # the main thread re-enables; the loop never blocks
             row.update({"sample_index": s, "t_stream_s": s / self.fs, "angle_deg": angle,
@@ -243,6 +244,7 @@ class OnlineSession:
             seq, t_w = self.sink.send(angle, vel, t_emg, flags & 0xFF)
         except Exception as exc:  # a broken port: the device is lost, the policy takes over
             row["action"] = "safe"
+            self.counters["not_sent_safe"] += 1
             self.state = P.LOST
             self.event("send_failed", error=str(exc))
             return
@@ -748,6 +750,7 @@ class OnlineSession:
             "targets_held": int(self.counters["targets_held"]),
             "telemetry_received": int(self.counters["telemetry_received"]),
             "stale": int(self.counters["stale"]),
+            "not_sent_safe": int(self.counters["not_sent_safe"]),
             "loop": {**{k: v for k, v in loop_stats.items() if isinstance(v, (int, float, str, bool))},
                      **{f"{k}_ms": {q: loop_stats[k][f"{q}_ns"] / 1e6 for q in ("p50", "p99", "max")}
                         for k in ("gil_wait", "wake_late", "output") if k in loop_stats}},
