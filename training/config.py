@@ -115,6 +115,10 @@ def validate(cfg: dict) -> None:
     for t in ("timing", "main", "finetune"):
         if cfg[t]["epochs"] < 0:
             raise ConfigError(f"{t}.epochs must be >= 0")
+    mc = cfg["finetune"]["min_cycles"]
+    if isinstance(mc, bool) or not isinstance(mc, int) or mc < 0:
+        raise ConfigError(f"finetune.min_cycles must be a whole number >= 0 (complete gait cycles step 3 needs "
+                          f"in the calibration part; 0 = fine-tune on the angle alone), got {mc!r}")
 
 
 def to_toml(cfg: dict) -> str:

@@ -269,10 +269,20 @@ def _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler, ang
     normal loss; a model whose labels need cycles (A: G/mu/sigma, B: true-phase mask slice, C: true
     phases) uses only those when there are any, else it trains on the angle alone
     (`steps.angle_only_loss`); angle-only models use every window with an angle label. With fewer than
-    two labelled windows step 3 is skipped (recorded), the offline model kept."""
+    two labelled windows, or fewer complete gait cycles than `finetune.min_cycles`, step 3 is skipped
+    (recorded), the offline model kept: fine-tuning on part of one cycle made every model worse on
+    the rest of the recording (docs/model.md, "Step 3 without a complete gait cycle")."""
     from gaitcast.training import pipeline as P
     from gaitcast.training.steps import train_main
 
+    cycles = sum(it.labels.n_cycles for it in ca_items if it.labels is not None)
+    need = int(cfg["finetune"]["min_cycles"])
+    if cycles < need:
+        warns.append(f"target {target}: its calibration part holds {cycles} complete gait cycle(s), fewer than "
+                     f"finetune.min_cycles = {need}; step 3 (fine-tuning) was skipped and the offline model "
+                     "kept (record a longer calibration walk or raise finetune.calib_fraction; "
+                     "finetune.min_cycles = 0 fine-tunes on what there is)")
+        return {"skipped": True, "cycles": cycles, "min_cycles": need}
     cal_tr = P.build_windowset(ca_items, spec, fs, subjects, "train", vf, cap)
     cal_va = P.build_windowset(ca_items, spec, fs, subjects, "val", vf, cap)
     if len(cal_tr) < 2:
@@ -490,6 +500,9 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
             L_, S, _ = spec.samples(fs)
             n = sum(max(0, (r.emg.shape[0] - L_) // S + 1) for r in calib_recordings)
             steps["finetune"] = {"adabn_windows": n}
+        elif (cycles := sum(P.prepare_labels(r, True).n_cycles for r in calib_recordings)) < \
+                (need := int(cfg["finetune"]["min_cycles"])):
+            steps["finetune"] = {"skipped": True, "cycles": cycles, "min_cycles": need}
         else:
             c_tr = count(calib_recordings, "train", vf, True)
             c_va = count(calib_recordings, "val", vf, True)

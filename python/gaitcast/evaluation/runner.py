@@ -8,7 +8,8 @@ Backends:
   127.0.0.1 with no dashboard is started for the run.
 - "serial": in this process (debugging, tests).
 The client writes every result into the store as it arrives, so the store is the only state: kill
-the run at any time and run it again.
+the run at any time and run it again (local pool workers die with it; the store's lock keeps a
+second run off the folder meanwhile).
 """
 from __future__ import annotations
 
@@ -67,10 +68,25 @@ class Progress:
                  f"{self.failed} failed, ETA {eta / 60:.1f} min")
 
 
-def _init_worker(threads: int) -> None:
+def _init_worker(threads: int, parent: int | None = None) -> None:
     # Before torch or numpy's BLAS start their thread pools in this worker.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = str(threads)
+    if parent is not None:
+        _die_with(parent)
+
+
+def _die_with(parent: int) -> None:
+    """SIGTERM this pool worker when the run's process dies (killed, hung up): an orphan would go on
+    writing units that the next run, holding the lock, is redoing."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != parent:  # it died before the prctl took effect
+        os._exit(1)
 
 
 def _run_one(u: dict, work_dir: str, threads: int) -> dict:
@@ -91,6 +107,11 @@ def run_units(units: list[dict], store: Store, backend: str = "local", workers: 
         raise ConfigError(f"unknown backend {backend!r}; use one of {BACKENDS}")
     if scheduler and backend != "dask":
         backend = "dask"  # a scheduler address only makes sense for Dask
+    with store.lock():
+        return _run_locked(units, store, backend, workers, scheduler, threads, progress, retry_failed)
+
+
+def _run_locked(units, store, backend, workers, scheduler, threads, progress, retry_failed) -> RunSummary:
     run_id = f"{time.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:6]}"
     summary = RunSummary(run_id, len(units))
     todo = []
@@ -129,7 +150,7 @@ def run_units(units: list[dict], store: Store, backend: str = "local", workers: 
         import multiprocessing as mp
 
         with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
-                                 initializer=_init_worker, initargs=(threads,)) as pool:
+                                 initializer=_init_worker, initargs=(threads, os.getpid())) as pool:
             futs = {}
             for u in todo:
                 store.mark_running(u, run_id)

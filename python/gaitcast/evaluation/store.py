@@ -9,10 +9,14 @@
                        let an interrupted unit resume
 
 A unit is finished only when status.json says "done", which is written last: a crash at any point
-leaves it "running" (interrupted) or absent, and the next run does it again.
+leaves it "running" (interrupted) or absent, and the next run does it again. One run at a time
+writes a store (`Store.lock`, an flock on EXP/.lock): two would redo each other's "running" units
+and race on their checkpoints.
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import shutil
@@ -20,6 +24,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from gaitcast.errors import GaitcastError
+
+
+class ExperimentBusy(GaitcastError, RuntimeError):
+    """Another run holds the experiment folder."""
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -47,6 +57,29 @@ class Store:
         self.root = Path(exp_dir)
         self.cells = self.root / "cells"
         self.cells.mkdir(parents=True, exist_ok=True)
+
+    @contextlib.contextmanager
+    def lock(self):
+        """Hold EXP/.lock for a run; the kernel drops it when the process dies, however it dies."""
+        path = self.root / ".lock"
+        fh = open(path, "a+")
+        try:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.seek(0)
+                holder = fh.read().strip() or "unknown"
+                raise ExperimentBusy(f"experiment folder {self.root} is in use by another run ({holder}); wait "
+                                     "for it to finish or stop it, then run again (two runs on one folder would "
+                                     "redo each other's units). `--collect` only reads it and may run "
+                                     "alongside") from None
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"pid {os.getpid()}, started {time.strftime('%Y-%m-%dT%H:%M:%S')}\n")
+            fh.flush()
+            yield
+        finally:
+            fh.close()
 
     def dir(self, h: str) -> Path:
         return self.cells / h
