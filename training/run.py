@@ -486,7 +486,7 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
     bs = int(cfg["optim"]["batch_size"])
     n_tr, n_va = count(train_recordings, "train", vf), count(train_recordings, "val", vf)
     uses_c = name == "proposed" and Variant.parse(cfg["model"]["variant"]).C
-    steps = {}
+    steps, notes = {}, []
 
     def step(key, n_train, n_val, epochs):
         nb = len(epoch_batches(n_train, bs, None, False)) if n_train else 0
@@ -503,6 +503,8 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
         elif (cycles := sum(P.prepare_labels(r, True).n_cycles for r in calib_recordings)) < \
                 (need := int(cfg["finetune"]["min_cycles"])):
             steps["finetune"] = {"skipped": True, "cycles": cycles, "min_cycles": need}
+            notes.append(f"finetune: the calibration part holds {cycles} complete gait cycle(s), fewer than "
+                         f"finetune.min_cycles = {need}; step 3 would be skipped and the offline model kept")
         else:
             c_tr = count(calib_recordings, "train", vf, True)
             c_va = count(calib_recordings, "val", vf, True)
@@ -519,4 +521,4 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
             "batch_size": bs, "steps": steps,
             "warnings": [f"{k}: at most {steps[k]['optimizer_steps_max']} optimizer steps (batch {bs}); "
                          "a network is far from trained after so few (docs/model.md, \"AdaBN\" and "
-                         "\"Timing predictor\")" for k in few]}
+                         "\"Timing predictor\")" for k in few] + notes}

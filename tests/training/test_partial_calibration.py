@@ -84,7 +84,9 @@ def test_by_default_no_complete_cycle_keeps_the_offline_model(tmp_path, tiny_dat
         assert torch.equal(v, offline[k]), k
     # the target's statistics still come from its calibration part
     assert "S03" in json.loads((tmp_path / "run.json").read_text())["normalisation"]["subjects"]
-    assert plan(train, [head(rec, FRACTION)], cfg)["steps"]["finetune"] == run.steps["finetune"]
+    planned = plan(train, [head(rec, FRACTION)], cfg)
+    assert planned["steps"]["finetune"] == run.steps["finetune"]
+    assert any("step 3 would be skipped" in w for w in planned["warnings"])
 
 
 def test_min_cycles_counts_complete_cycles(tiny_dataset, tiny_config):
