@@ -7,6 +7,7 @@ from pathlib import Path
 from gaitcast.errors import ConfigError
 from gaitcast.evaluation import aggregate, grid
 from gaitcast.evaluation.runner import Progress, RunSummary, run_units
+from gaitcast.evaluation.provenance import versions_of
 from gaitcast.evaluation.store import Store
 
 
@@ -48,7 +49,8 @@ def run_experiment(spec: grid.GridSpec, out, backend: str = "local", workers: in
         "stride_ms": round(spec.stride_s * 1000, 3), "reference": spec.reference,
         "grid": grid.spec_dict(spec),
         "run": {"run_id": summary.run_id, "units": summary.total, "skipped": summary.skipped,
-                "done": summary.done, "failed": len(summary.failed), "resumed": summary.resumed},
+                "done": summary.done, "failed": len(summary.failed), "resumed": summary.resumed,
+                "code_versions": versions_of(store.status(u["hash"]) for u in units)},
     }
     results, rows = aggregate.build(units, store, header)
     store.write_json("results.json", results)

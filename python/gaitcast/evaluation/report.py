@@ -388,6 +388,12 @@ def notes(v: View) -> list[str]:
     failed = r.get("failed") or []
     if failed:
         out.append(f"{len(failed)} unit(s) failed and are missing from the tables (results.json 'failed').")
+    versions = r.get("run", {}).get("code_versions") or {}
+    if len(versions) > 1:
+        out.append("The finished units come from more than one code version ("
+                   + ", ".join(f"{v}: {n}" for v, n in versions.items()) + "). The store's hash does not cover "
+                   "the code: if a changed model or default touched these units, delete them and run again "
+                   "(docs/evaluation.md).")
     return out
 
 

@@ -130,9 +130,13 @@ def _run_locked(units, store, backend, workers, scheduler, threads, progress, re
     progress.say(f"evaluate: {len(units)} units, {summary.skipped} already finished, "
                  f"{summary.resumed} interrupted (redone), {len(todo)} to run on {backend}")
 
+    from gaitcast.evaluation.provenance import code_version
+
+    version = code_version()  # the client's: remote Dask workers are expected to run the same code
+
     def finish(u, res):
         if res.get("ok"):
-            store.save_done(u, res, run_id)
+            store.save_done(u, res, run_id, version)
             summary.done += 1
         else:
             store.save_failed(u, res, run_id)

@@ -114,7 +114,7 @@ class Store:
         self._set_status(u["hash"], state="running", attempts=st["attempts"] + 1, run_id=run_id,
                          started=time.time(), finished=None)
 
-    def save_done(self, u: dict, res: dict, run_id: str) -> None:
+    def save_done(self, u: dict, res: dict, run_id: str, code_version: str | None = None) -> None:
         d = self.dir(u["hash"])
         d.mkdir(parents=True, exist_ok=True)
         pred = res.get("predictions") or {}
@@ -124,7 +124,8 @@ class Store:
         meta = {k: res.get(k) for k in ("metrics", "mask_source", "state_digest", "n_train", "n_calib", "seconds", "log")}
         _write_atomic(d / "result.json", _json(meta))
         (d / "error.txt").unlink(missing_ok=True)
-        self._set_status(u["hash"], state="done", finished=time.time(), finished_by=run_id)
+        self._set_status(u["hash"], state="done", finished=time.time(), finished_by=run_id,
+                         code_version=code_version)
         # Checkpoints only serve resuming; a finished unit keeps its run folder (weights, config).
         shutil.rmtree(d / "work" / "checkpoints", ignore_errors=True)
 
