@@ -270,8 +270,8 @@ def _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler, ang
     phases) uses only those when there are any, else it trains on the angle alone
     (`steps.angle_only_loss`); angle-only models use every window with an angle label. With fewer than
     two labelled windows, or fewer complete gait cycles than `finetune.min_cycles`, step 3 is skipped
-    (recorded), the offline model kept: fine-tuning on part of one cycle made every model worse on
-    the rest of the recording (docs/model.md, "Step 3 without a complete gait cycle")."""
+    (recorded), the offline model kept: fine-tuning on part of one cycle made nearly every model
+    worse on the rest of the recording (docs/model.md, "Calibration without a complete gait cycle")."""
     from gaitcast.training import pipeline as P
     from gaitcast.training.steps import train_main
 
