@@ -46,10 +46,20 @@ def test_versions_of_counts_done_units_and_unrecorded_ones():
     assert versions_of(sts) == {"0.1.0+gaaa": 2, "unrecorded": 1}
 
 
-@pytest.mark.parametrize("versions,warned", [({"0.1.0+gaaa": 48}, False),
-                                             ({"0.1.0+gaaa": 40, "0.1.0+gbbb": 8}, True)])
+@pytest.mark.parametrize("versions,warned", [({"0.1.0+gaaa": 48}, False), ({"unrecorded": 48}, False),
+                                             ({"0.1.0+gaaa": 40, "0.1.0+gbbb": 8}, True),
+                                             ({"0.1.0+gaaa": 40, "0.1.0+gbbb": 8, "unrecorded": 2}, True)])
 def test_the_report_warns_when_units_come_from_several_versions(versions, warned):
     r = hand_results()
     r["run"]["code_versions"] = versions
     text = "\n".join(report.notes(report.View(r)))
-    assert ("more than one code version (0.1.0+gaaa: 40, 0.1.0+gbbb: 8)" in text) == warned
+    assert ("more than one code version (0.1.0+gaaa: 40, 0.1.0+gbbb: 8" in text) == warned
+    assert "finished before gaitcast recorded code versions" not in text
+
+
+def test_the_report_says_which_units_predate_version_recording():
+    r = hand_results()
+    r["run"]["code_versions"] = {"0.1.0+gaaa": 60, "unrecorded": 250}
+    text = "\n".join(report.notes(report.View(r)))
+    assert "250 unit(s) finished before gaitcast recorded code versions; the other 60 ran with 0.1.0+gaaa." in text
+    assert "more than one code version" not in text

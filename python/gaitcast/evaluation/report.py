@@ -389,11 +389,15 @@ def notes(v: View) -> list[str]:
     if failed:
         out.append(f"{len(failed)} unit(s) failed and are missing from the tables (results.json 'failed').")
     versions = r.get("run", {}).get("code_versions") or {}
-    if len(versions) > 1:
+    recorded = [v for v in versions if v != "unrecorded"]
+    if len(recorded) > 1:
         out.append("The finished units come from more than one code version ("
                    + ", ".join(f"{v}: {n}" for v, n in versions.items()) + "). The store's hash does not cover "
                    "the code: if a changed model or default touched these units, delete them and run again "
                    "(docs/evaluation.md).")
+    elif recorded and "unrecorded" in versions:
+        out.append(f"{versions['unrecorded']} unit(s) finished before gaitcast recorded code versions; the other "
+                   f"{versions[recorded[0]]} ran with {recorded[0]}.")
     return out
 
 
