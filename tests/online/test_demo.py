@@ -40,7 +40,8 @@ def test_quick_demo_writes_report_summary_bundle_and_logs(tmp_path):
         assert k in s, k
     for k in ("rmse_proposed", "rmse_baseline"):
         assert math.isfinite(s[k]) and 0 < s[k] < 90, (k, s[k])
-    assert s["targets_sent"] > 100 and 0 < s["telemetry_received"] <= s["targets_sent"]
+    # every written target (sent, or held by the fault policy) is answered at most once
+    assert s["targets_sent"] > 100 and 0 < s["telemetry_received"] <= s["targets_sent"] + s["targets_held"]
     assert isinstance(s["missed_deadlines"], int) and s["missed_deadlines"] >= 0
     assert 0 < s["e2e_p50_ms"] <= s["e2e_p99_ms"] <= s["e2e_max_ms"]
     assert s["lead_time_ms"] == pytest.approx(s["horizon_ms"] - s["e2e_p50_ms"], abs=1e-3)
