@@ -42,14 +42,12 @@ def offline_rmse(cell_dir: Path, cfg: dict, datasets: dict) -> float:
 
 
 def collect(exp: Path, models, k: int | None) -> list[dict]:
+    from gaitcast.evaluation.store import Store
+
     rows, datasets = [], {}
-    for d in sorted((exp / "cells").iterdir()):
-        st = d / "status.json"
-        if not st.is_file() or json.loads(st.read_text()).get("state") != "done":
-            continue
+    for d, c in Store(exp).done_units():
         if not (d / "work" / "model_offline.pt").is_file():
             continue
-        c = json.loads((d / "config.json").read_text())
         if (models and c["model"] not in models) or (k is not None and c["target_trials"] != k):
             continue
         res = json.loads((d / "result.json").read_text())

@@ -18,15 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast.evaluation.metrics import paired_test
+from gaitcast.evaluation.store import Store
 
 
 def load(exp: Path, k: int, seeds=None) -> dict:
     rows = defaultdict(lambda: defaultdict(dict))   # (model, variant) -> subject -> seed -> rmse
-    for cell in sorted((exp / "cells").iterdir()):
-        st = cell / "status.json"
-        if not st.is_file() or json.loads(st.read_text()).get("state") != "done":
-            continue
-        c = json.loads((cell / "config.json").read_text())
+    for cell, c in Store(exp).done_units():
         if c["target_trials"] != k or (seeds is not None and c["seed"] not in seeds):
             continue
         rmse = json.loads((cell / "result.json").read_text())["metrics"]["rmse"]

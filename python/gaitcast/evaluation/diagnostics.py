@@ -17,20 +17,10 @@ import numpy as np
 from gaitcast.evaluation.store import Store
 
 
-def _units(store: Store):
-    for d in sorted(store.cells.iterdir()):
-        try:
-            cfg = json.loads((d / "config.json").read_text())
-        except FileNotFoundError:
-            continue
-        if store.state(d.name) == "done":
-            yield d, cfg
-
-
 def convergence(store: Store) -> dict:
     """{model label: {step: {"units", "at_last_epoch", "best_val_mean"}}}."""
     out: dict = {}
-    for d, cfg in _units(store):
+    for d, cfg in store.done_units():
         p = d / "work" / "run.json"
         if not p.exists():
             continue
@@ -53,7 +43,7 @@ def pattern_spread(store: Store) -> dict:
     """{model label: (mean over units of RMSE(G), of std(true G))} for decoupled units: a G RMSE
     near the spread of G means the pattern head predicts little more than a constant."""
     acc: dict = {}
-    for d, cfg in _units(store):
+    for d, cfg in store.done_units():
         p = d / "predictions.npz"
         if not p.exists():
             continue
@@ -81,7 +71,7 @@ def timing_errors(store: Store, limit: int | None = None) -> dict:
     from gaitcast.training.run import load_run, predict
 
     out = {}
-    for d, cfg in _units(store):
+    for d, cfg in store.done_units():
         if cfg["model"] != "proposed" or "C" not in cfg["variant"] or not (d / "work" / "timing.pt").exists():
             continue
         run = load_run(d / "work")

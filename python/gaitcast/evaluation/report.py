@@ -389,10 +389,10 @@ def notes(v: View) -> list[str]:
     if failed:
         out.append(f"{len(failed)} unit(s) failed and are missing from the tables (results.json 'failed').")
     versions = r.get("run", {}).get("code_versions") or {}
-    recorded = [v for v in versions if v != "unrecorded"]
+    recorded = [ver for ver in versions if ver != "unrecorded"]
     if len(recorded) > 1:
         out.append("The finished units come from more than one code version ("
-                   + ", ".join(f"{v}: {n}" for v, n in versions.items()) + "). The store's hash does not cover "
+                   + ", ".join(f"{ver}: {n}" for ver, n in versions.items()) + "). The store's hash does not cover "
                    "the code: if a changed model or default touched these units, delete them and run again "
                    "(docs/evaluation.md).")
     elif recorded and "unrecorded" in versions:

@@ -81,6 +81,16 @@ class Store:
         finally:
             fh.close()
 
+    def done_units(self):
+        """(cell folder, config) of every finished unit in the store, in folder order."""
+        for d in sorted(self.cells.iterdir()):
+            try:
+                cfg = json.loads((d / "config.json").read_text())
+            except FileNotFoundError:
+                continue
+            if self.state(d.name) == "done":
+                yield d, cfg
+
     def dir(self, h: str) -> Path:
         return self.cells / h
 
