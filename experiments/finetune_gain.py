@@ -5,8 +5,9 @@
 For each finished torch unit in EXP/cells whose run folder keeps `model_offline.pt` (the weights
 after step 2), the test RMSE of those offline weights, scored exactly as the unit scored its own
 (same split, windows and target statistics), beside the unit's stored RMSE. Prints, per model and
-variant, the mean of each over targets and on how many targets fine-tuning made it worse, then every
-unit of `--target`. Units whose step 3 was skipped score the same twice (a check on the scoring).
+variant and then over all units, the mean of each and on how many units fine-tuning made it
+worse, then every unit of `--target`. Units whose step 3 was skipped score the same twice (a check
+on the scoring).
 """
 from __future__ import annotations
 
@@ -78,6 +79,9 @@ def main(argv=None) -> int:
         print(f"{m} {v} k={k}: {len(rs)} units; RMSE fine-tuned {np.mean([r['finetuned'] for r in rs]):.2f}, "
               f"offline {np.mean([r['offline'] for r in rs]):.2f}; fine-tuning worse on {worse}, "
               f"step 3 skipped on {sum(r['skipped'] for r in rs)}")
+    worse = sum(r["finetuned"] > r["offline"] for r in rows)
+    print(f"all: {len(rows)} units; RMSE fine-tuned {np.mean([r['finetuned'] for r in rows]):.2f}, "
+          f"offline {np.mean([r['offline'] for r in rows]):.2f}; fine-tuning worse on {worse}")
     if a.target:
         for r in sorted((r for r in rows if r["target"] == a.target), key=lambda r: (r["model"], r["variant"], r["seed"])):
             print(f"  {a.target} {r['model']} {r['variant']} seed {r['seed']}: fine-tuned {r['finetuned']:.2f}, "

@@ -42,6 +42,8 @@ def test_offline_score_matches_a_skipped_step_3_and_differs_from_a_fine_tuned_on
     out = capsys.readouterr().out
     assert "baseline - k=1: 2 units" in out and "step 3 skipped on 1" in out
     assert "(step 3 skipped)" in out
+    mean_ft = (rows[0]["finetuned"] + rows[1]["finetuned"]) / 2
+    assert f"all: 2 units; RMSE fine-tuned {mean_ft:.2f}," in out
 
 
 def test_an_experiment_without_run_folders_says_so(tmp_path, capsys):
