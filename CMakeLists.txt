@@ -42,4 +42,4 @@ if(GAITCAST_PYTHON)
 endif()
 
 add_subdirectory(cpp)
-add_subdirectory(firmware_sim)
+add_subdirectory(firmware)

@@ -14,7 +14,7 @@ command -v cmake >/dev/null || need+=(cmake)
 command -v socat >/dev/null || need+=(socat)
 [ -f /usr/include/eigen3/Eigen/Core ] || need+=(libeigen3-dev)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
-[ -f /usr/include/nlohmann/json.hpp ] || need+=(nlohmann-json3-dev)  # firmware_sim C tests read tests/vectors/*.json
+[ -f /usr/include/nlohmann/json.hpp ] || need+=(nlohmann-json3-dev)  # gaitcast_sim C tests read tests/vectors/*.json
 $PY -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ]; then

@@ -13,7 +13,7 @@ def pty_path(tmp_path):
 
 @pytest.fixture
 def uart_sim(pty_path):
-    from firmware_sim import Simulator
+    from gaitcast_sim import Simulator
 
     sims = []
 

@@ -3,7 +3,7 @@ import time
 
 import pytest
 
-from firmware_sim import Simulator
+from gaitcast_sim import Simulator
 from gaitcast.errors import ConfigError
 from gaitcast.link import LinkError, open_link
 from gaitcast.link import protocol as P

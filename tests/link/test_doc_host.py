@@ -53,7 +53,7 @@ def test_host_from_the_document_drives_the_simulator(tmp_path):
     import termios
     import tty
 
-    from firmware_sim import Simulator
+    from gaitcast_sim import Simulator
 
     path = str(tmp_path / "exo")
     with Simulator("uart", pty_link=path, start_angle_deg=20.0):

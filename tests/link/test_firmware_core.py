@@ -2,7 +2,7 @@
 import json
 from pathlib import Path
 
-from firmware_sim import _firmware
+from gaitcast_sim import _firmware
 from gaitcast.link import protocol as P
 
 UART = json.loads((Path(__file__).resolve().parents[1] / "vectors" / "uart.json").read_text())

@@ -4,7 +4,7 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_sim.slcan import SlcanAdapter
+from gaitcast_sim.slcan import SlcanAdapter
 from gaitcast.link import mit
 
 

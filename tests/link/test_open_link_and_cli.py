@@ -33,8 +33,8 @@ def test_none_link():
         assert link.stats.sent == 1
 
 
-def test_python_m_firmware_sim_uart_subprocess(tmp_path):
-    from firmware_sim.simulator import SpawnedSimulator
+def test_python_m_gaitcast_sim_uart_subprocess(tmp_path):
+    from gaitcast_sim.simulator import SpawnedSimulator
 
     path, summary = str(tmp_path / "exo"), tmp_path / "summary.json"
     sim = SpawnedSimulator(["uart", "--pty-link", path, "--summary-json", str(summary)], path)
@@ -57,10 +57,10 @@ def test_python_m_firmware_sim_uart_subprocess(tmp_path):
 
 
 def test_cli_bad_arguments_exit_2_with_a_message():
-    r = subprocess.run([sys.executable, "-m", "firmware_sim", "uart", "--silence", "abc"],
+    r = subprocess.run([sys.executable, "-m", "gaitcast_sim", "uart", "--silence", "abc"],
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and "START_S:DURATION_S" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "firmware_sim", "can", "--interface", "virtual",
+    r = subprocess.run([sys.executable, "-m", "gaitcast_sim", "can", "--interface", "virtual",
                         "--motor", "AK1-1", "--duration", "0.1"], capture_output=True, text=True,
                        timeout=30)
     assert r.returncode == 2 and "AK80-9" in r.stderr
@@ -68,7 +68,7 @@ def test_cli_bad_arguments_exit_2_with_a_message():
 
 def test_cli_can_duration_and_candump(tmp_path):
     log = tmp_path / "can.log"
-    r = subprocess.run([sys.executable, "-m", "firmware_sim", "can", "--interface", "slcan",
+    r = subprocess.run([sys.executable, "-m", "gaitcast_sim", "can", "--interface", "slcan",
                         "--pty-link", str(tmp_path / "s"), "--duration", "0.3",
                         "--candump-log", str(log), "--realtime"], capture_output=True, text=True,
                        timeout=30)
@@ -80,7 +80,7 @@ def test_cli_can_duration_and_candump(tmp_path):
 def test_sigterm_stops_cleanly_with_a_summary(tmp_path):
     import signal
 
-    from firmware_sim.simulator import SpawnedSimulator
+    from gaitcast_sim.simulator import SpawnedSimulator
 
     path = str(tmp_path / "exo")
     sim = SpawnedSimulator(["uart", "--pty-link", path], path)
@@ -94,7 +94,7 @@ def test_sigterm_stops_cleanly_with_a_summary(tmp_path):
 def test_simulator_on_an_existing_serial_port_via_socat(tmp_path):
     import shutil
 
-    from firmware_sim import Simulator
+    from gaitcast_sim import Simulator
     from linktest_util import wait_for
 
     socat = shutil.which("socat")
@@ -117,7 +117,7 @@ def test_simulator_on_an_existing_serial_port_via_socat(tmp_path):
 def test_cli_fault_injection_and_status_line(tmp_path):
     import time
 
-    from firmware_sim.simulator import SpawnedSimulator
+    from gaitcast_sim.simulator import SpawnedSimulator
 
     path, summary = str(tmp_path / "exo"), tmp_path / "s.json"
     sim = SpawnedSimulator(["uart", "--pty-link", path, "--drop-rate", "0.3", "--duplicate-rate",

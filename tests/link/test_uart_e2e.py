@@ -190,8 +190,8 @@ def test_wire_time_emulation_adds_byte_time(uart_sim, pty_path, link_for):
 
 
 def test_frame_log_and_target_log_files(tmp_path, pty_path, link_for):
-    from firmware_sim import Simulator
-    from firmware_sim.logs import TargetLog
+    from gaitcast_sim import Simulator
+    from gaitcast_sim.logs import TargetLog
 
     fl, tl = tmp_path / "frames.csv", tmp_path / "targets.csv"
     with Simulator("uart", pty_link=pty_path, frame_log=str(fl), target_log=str(tl)):

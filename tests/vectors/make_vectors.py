@@ -1,5 +1,5 @@
 """Writes the shared test vectors (uart.json, mit.json) checked by the C tests
-(firmware_sim/tests) and the Python tests (tests/link). Rerun after a protocol change:
+(firmware/tests) and the Python tests (tests/link). Rerun after a protocol change:
 
     .venv/bin/python tests/vectors/make_vectors.py
 

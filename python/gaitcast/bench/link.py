@@ -49,8 +49,8 @@ def _split_cores() -> tuple[set[int] | None, set[int] | None]:
 
 
 def _case(name: str, n: int, period_s: float, workdir: Path, realtime: bool = False) -> dict:
-    from firmware_sim.logs import TargetLog
-    from firmware_sim.simulator import SpawnedSimulator
+    from gaitcast_sim.logs import TargetLog
+    from gaitcast_sim.simulator import SpawnedSimulator
     from gaitcast.errors import GaitcastError
     from gaitcast.link import now_us, open_link
 
@@ -125,7 +125,7 @@ def run(args) -> int:
     print(f"{'case':12s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}   apply p99 ms")
     figures["realtime"] = False
     if args.realtime:
-        from firmware_sim.cli import set_realtime
+        from gaitcast_sim.cli import set_realtime
         msg = set_realtime()
         figures["realtime"] = msg.startswith("real-time")
         print(f"host: {msg}")

@@ -2,7 +2,7 @@
 
 Frame: 0xAA | LEN | CMD | PAYLOAD | CRC_HI | CRC_LO | 0xBB, LEN = len(CMD + PAYLOAD) in 1..64,
 CRC-16/XMODEM over CMD + PAYLOAD, multi-byte fields big-endian. The decoder follows the firmware
-core's algorithm (firmware_sim/core/gc_frame.c): on a rejected candidate it drops only the head
+core's algorithm (firmware/core/gc_frame.c): on a rejected candidate it drops only the head
 byte and rescans, so it resynchronises after garbage and accepts frames split across reads.
 """
 from __future__ import annotations

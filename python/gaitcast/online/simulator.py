@@ -27,7 +27,7 @@ class SimOptions:
 
 class SimulatorProcess:
     def __init__(self, folder, options: SimOptions | None = None):
-        from firmware_sim.simulator import SpawnedSimulator
+        from gaitcast_sim.simulator import SpawnedSimulator
 
         o = options or SimOptions()
         if o.link not in ("uart", "can"):
@@ -97,7 +97,7 @@ class InProcessCanSimulator:
     a pseudo-terminal, the demo's default, to measure)."""
 
     def __init__(self, folder, channel: str = "gaitcast", start_angle_deg: float = 10.0):
-        from firmware_sim.simulator import Simulator
+        from gaitcast_sim.simulator import Simulator
 
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)

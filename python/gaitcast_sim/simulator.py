@@ -6,7 +6,7 @@
     sim.summary()
 
 `SpawnedSimulator(["uart", "--pty-link", PATH, ...], PATH)` runs it in a subprocess
-(`python -m firmware_sim ...`) instead, which keeps the host's latency measurements free of the
+(`python -m gaitcast_sim ...`) instead, which keeps the host's latency measurements free of the
 simulator's share of the GIL (add "--realtime" for SCHED_FIFO where allowed).
 """
 from __future__ import annotations
@@ -17,9 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-from firmware_sim.can_sim import CanSimulator
-from firmware_sim.faults import Faults
-from firmware_sim.uart import UartSimulator
+from gaitcast_sim.can_sim import CanSimulator
+from gaitcast_sim.faults import Faults
+from gaitcast_sim.uart import UartSimulator
 
 __all__ = ["Simulator", "UartSimulator", "CanSimulator", "Faults", "SpawnedSimulator"]
 
@@ -35,11 +35,11 @@ def Simulator(kind: str = "uart", faults: Faults | dict | None = None, **options
 
 
 class SpawnedSimulator:
-    """`python -m firmware_sim ARGS` in a subprocess, ready once its pty link exists."""
+    """`python -m gaitcast_sim ARGS` in a subprocess, ready once its pty link exists."""
 
     def __init__(self, args: list[str], link_path: str, ready_timeout_s: float = 10.0) -> None:
         self.link_path = link_path
-        self.proc = subprocess.Popen([sys.executable, "-m", "firmware_sim", *args],
+        self.proc = subprocess.Popen([sys.executable, "-m", "gaitcast_sim", *args],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + ready_timeout_s
         while not Path(link_path).exists():

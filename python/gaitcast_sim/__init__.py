@@ -4,9 +4,9 @@ real serial (pty) or CAN interface. `Simulator("uart", ...)` or `Simulator("can"
 
 def __getattr__(name):
     if name in ("Simulator", "UartSimulator", "CanSimulator", "Faults", "SpawnedSimulator"):
-        from firmware_sim import simulator
+        from gaitcast_sim import simulator
         return getattr(simulator, name)
-    raise AttributeError(f"module 'firmware_sim' has no attribute {name!r}")
+    raise AttributeError(f"module 'gaitcast_sim' has no attribute {name!r}")
 
 
 __all__ = ["Simulator", "UartSimulator", "CanSimulator", "Faults", "SpawnedSimulator"]

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import time
 
-from firmware_sim import _firmware
-from firmware_sim.clock import now_us
-from firmware_sim.faults import Faults
-from firmware_sim.logs import TargetLog, percentiles
-from firmware_sim.runner import Runner
+from gaitcast_sim import _firmware
+from gaitcast_sim.clock import now_us
+from gaitcast_sim.faults import Faults
+from gaitcast_sim.logs import TargetLog, percentiles
+from gaitcast_sim.runner import Runner
 
 INTERFACES = ("slcan", "virtual", "socketcan")
 
@@ -57,8 +57,8 @@ class CanSimulator(Runner):
         self._adapter = None
         self.pty = None
         if interface == "slcan":
-            from firmware_sim.pty_link import PtyLink
-            from firmware_sim.slcan import SlcanAdapter
+            from gaitcast_sim.pty_link import PtyLink
+            from gaitcast_sim.slcan import SlcanAdapter
             self.pty = PtyLink(pty_link)
             self._adapter = SlcanAdapter(self.pty, self._on_frame)
             self.path = self.pty.path

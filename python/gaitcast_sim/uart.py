@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import time
 
-from firmware_sim import _firmware
-from firmware_sim.clock import now_us
-from firmware_sim.faults import Faults
-from firmware_sim.logs import FrameLog, TargetLog, percentiles
-from firmware_sim.pty_link import PtyLink
-from firmware_sim.runner import Runner
+from gaitcast_sim import _firmware
+from gaitcast_sim.clock import now_us
+from gaitcast_sim.faults import Faults
+from gaitcast_sim.logs import FrameLog, TargetLog, percentiles
+from gaitcast_sim.pty_link import PtyLink
+from gaitcast_sim.runner import Runner
 
 TELEMETRY, NACK = 0x90, 0xEE
 

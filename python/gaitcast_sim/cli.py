@@ -1,4 +1,4 @@
-"""`gaitcast-sim` / `python -m firmware_sim`: the knee exoskeleton simulator on UART or CAN.
+"""`gaitcast-sim` / `python -m gaitcast_sim`: the knee exoskeleton simulator on UART or CAN.
 
     gaitcast-sim uart --pty-link /tmp/exo [--wire-time] [--baud 921600] [faults] [logs]
     gaitcast-sim can --interface slcan --pty-link /tmp/exo-can [--profile legacy] [--motor AK80-9]
@@ -113,8 +113,8 @@ def format_summary(s: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from firmware_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise
-    from firmware_sim.simulator import Simulator
+    from gaitcast_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise
+    from gaitcast_sim.simulator import Simulator
 
     try:
         faults = Faults(drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate,

@@ -1,4 +1,4 @@
-// firmware_sim._firmware: the portable firmware core and the emulated knee, for the simulator.
+// gaitcast_sim._firmware: the portable firmware core and the emulated knee, for the simulator.
 // The simulator feeds bytes/frames with the receive time and calls advance(now_us), which runs
 // the 1 kHz controller ticks that fell due since the last call (each: measure, tick, step plant).
 #include <pybind11/pybind11.h>

@@ -15,8 +15,8 @@ import sys
 import threading
 import time
 
-from firmware_sim.clock import now_us
-from firmware_sim.faults import Faults
+from gaitcast_sim.clock import now_us
+from gaitcast_sim.faults import Faults
 
 
 class Runner:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from firmware_sim.pty_link import PtyLink
+from gaitcast_sim.pty_link import PtyLink
 
 OK, ERR = b"\r", b"\a"
 BITRATES = {"S0": 10_000, "S1": 20_000, "S2": 50_000, "S3": 100_000, "S4": 125_000,

@@ -1,5 +1,0 @@
-import sys
-
-from firmware_sim.cli import main
-
-sys.exit(main())
