@@ -16,6 +16,9 @@ command -v socat >/dev/null || need+=(socat)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
 [ -f /usr/include/nlohmann/json.hpp ] || need+=(nlohmann-json3-dev)  # gaitcast_sim C tests read tests/vectors/*.json
 $PY -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
+# the live view's browser tests (tests/view): headless Chromium driven by Selenium
+command -v chromium >/dev/null || need+=(chromium)
+command -v chromedriver >/dev/null || need+=(chromium-driver)
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ]; then
     echo "gaitcast setup: installing ${need[*]}"

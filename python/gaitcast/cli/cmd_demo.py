@@ -19,12 +19,16 @@ def register(sub) -> None:
                    help="bundle weights (gaitcast export --quantize): w8 (default) = 8-bit block "
                         "weights for the fully connected layers, about half the float32 compute for "
                         "< 0.1 deg of angle; none = float32")
+    from gaitcast.view.cli_args import add_view_option
+
+    add_view_option(p, optional_port=True, what="watch the streamed session live")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from gaitcast.online.demo import print_demo_summary, run_demo
 
-    s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize)
+    s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize,
+                 view=args.view, view_public=args.view_public)
     print_demo_summary(s, args.out)
     return 0

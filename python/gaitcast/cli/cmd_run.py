@@ -34,6 +34,9 @@ def register(sub) -> None:
                    help="a SCHED_IDLE busy loop on every CPU during the session, so a virtual machine's idle "
                         "vCPUs never halt (waking them is the host's, uncounted as steal; docs/online.md)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    from gaitcast.view.cli_args import add_view_option
+
+    add_view_option(p, optional_port=False, what="watch the session live")
     p.set_defaults(func=run)
 
 
@@ -92,6 +95,20 @@ def print_summary(s: dict, out=sys.stdout) -> None:
 
 
 def run(args) -> int:
+    log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
+    view = None
+    if args.view is not None:      # first: a port in use is an error before anything starts
+        from gaitcast.view.launch import start_view
+
+        view = start_view(log, args.view, args.view_public, print_fn=lambda m: print(m, flush=True))
+    try:
+        return _run(args, log)
+    finally:
+        if view is not None:
+            view.stop()
+
+
+def _run(args, log: str) -> int:
     import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime)
     from gaitcast.online.report import write_report
     from gaitcast.online.session import OnlineSession
@@ -101,7 +118,6 @@ def run(args) -> int:
 
     rt = Runtime(args.bundle)
     source = open_source(args.source, lsl_config=args.lsl_config)
-    log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
     Path(log).mkdir(parents=True, exist_ok=True)
     sink = sim = awake = None
     device_log = args.device_log

@@ -77,7 +77,27 @@ def _offline(run, recs) -> dict:
     return accuracy(np.concatenate(p_all), np.concatenate(t_all))
 
 
-def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none") -> dict:
+def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none",
+             view: str | None = None, view_public: bool = False) -> dict:
+    """The demo; `view` ([HOST:]PORT) serves the live view of its session from the start (the page
+    waits while the models train)."""
+    out = Path(out)
+    for old in ("session", "device"):          # a rerun must not mix in an earlier run's logs
+        if (out / old).is_dir():
+            shutil.rmtree(out / old)
+    viewer = None
+    if view is not None:
+        from gaitcast.view.launch import start_view
+
+        viewer = start_view(out / "session", view, view_public, print_fn=lambda m: print_fn(m, flush=True))
+    try:
+        return _run_demo(out, quick, link, print_fn, quantize)
+    finally:
+        if viewer is not None:
+            viewer.stop()
+
+
+def _run_demo(out, quick: bool, link: str, print_fn, quantize: str) -> dict:
     import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
     from gaitcast.data import save_dataset
     from gaitcast.data import synth
@@ -91,11 +111,7 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
     from gaitcast.training.run import split_target, train_pipeline
 
     plan = QUICK if quick else FULL
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    for old in ("session", "device"):          # a rerun must not mix in an earlier run's logs
-        if (out / old).is_dir():
-            shutil.rmtree(out / old)
     pr = Progress(8, print_fn)
     t_start = time.monotonic()
 

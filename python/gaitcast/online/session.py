@@ -30,6 +30,7 @@ import numpy as np
 from gaitcast.online import policy as P
 from gaitcast.online.clock import now_us, unwrap32
 from gaitcast.online.device_log import merge_device_log, read_target_log
+from gaitcast.online.live_log import STATUS_NAME, EmgLogWriter, JsonLinesWriter
 from gaitcast.online.steal_attribution import (StealSampler, attribute, attribution_summary, miss_intervals,
                                                session_steal)
 from gaitcast.online.latency import latency_summary
@@ -78,8 +79,12 @@ class OnlineSession:
             "bundle": str(getattr(runtime, "bundle", "")), "source": source.name, "sink": sink.spec,
             "channels": list(source.channels), "fs_hz": self.fs, "horizon_ms": self.horizon_ms,
             "period_ms": self.period_ms, "speed": self.speed, "policy": vars(self.policy),
-            "warmup_worst_hop_ms": self.warmup_ms,
-            **(meta or {})})
+            "warmup_worst_hop_ms": self.warmup_ms, "quality": man.get("quality"),
+            "emg_log": EmgLogWriter.describe(source.channels, self.fs, getattr(source, "units", "")),
+            **(meta or {})}, flush_s=0.05)
+        # Side logs for a live viewer (live_log.py), written by the reader thread only.
+        self._emg_log = EmgLogWriter(self.log.folder, len(source.channels))
+        self._status_log = JsonLinesWriter(self.log.folder / STATUS_NAME)
         self.state = P.WARMUP
         self._lock = threading.RLock()          # state, pending, counters
         self._log_lock = threading.Lock()
@@ -620,7 +625,7 @@ class OnlineSession:
         t_first = None
         last_data = None
         stalled = False
-        last_progress = 0
+        last_progress = last_status = 0
         end_reason = "source ended"
         try:
             while not self._stop.is_set():
@@ -634,6 +639,7 @@ class OnlineSession:
                     acc = loop.push(blk.samples)
                     if acc < blk.samples.shape[0]:
                         self.counters["queue_dropped_samples"] += blk.samples.shape[0] - acc
+                    self._emg_log.block(blk.start_index, blk.t_arrival_us, blk.samples)   # after the push
                     if stalled:
                         self.event("source_resumed", gap_ms=(blk.t_arrival_us - last_data) / 1000)
                         stalled = False
@@ -655,6 +661,9 @@ class OnlineSession:
                 if self.duration_s is not None and t_first and now - t_first > self.duration_s * 1e6:
                     end_reason = "duration reached"
                     break
+                if now - last_status > 250_000:
+                    last_status = now
+                    self._status_log.write(self._status_record(now))
                 if self.progress is not None and now - last_progress > 1e6:
                     last_progress = now
                     self.progress(self._progress_line(now, t_first))
@@ -673,6 +682,9 @@ class OnlineSession:
                 time.sleep(0.005)
             self._tele_stop.set()
             tele.join(2.0)
+            self._emg_log.close()
+            self._status_log.write(self._status_record(now_us()))
+            self._status_log.close()
             self._sampler.stop()
             with self._lock:
                 rest = list(self._pending.values())
@@ -698,6 +710,15 @@ class OnlineSession:
             self.log.meta["counters"] = summary["counters"]
             self.log.close(summary)
         return summary
+
+    def _status_record(self, now: int) -> dict:
+        """What status.jsonl holds: plain reads of values the threads already keep (a viewer's
+        only view of the policy state and the link's error counts between events)."""
+        c = self.counters
+        return {"t_us": now, "state": self.state, "link_errors": dict(self._link_errors_seen),
+                **{k: c[k] for k in ("targets_sent", "targets_held", "stale", "not_sent_safe",
+                                     "telemetry_received", "telemetry_missing", "source_stalls",
+                                     "queue_dropped_samples", "watchdog_trips", "enables")}}
 
     def _progress_line(self, now: int, t_first) -> str:
         el = (now - t_first) / 1e6 if t_first else 0.0

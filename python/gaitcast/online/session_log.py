@@ -5,6 +5,7 @@
     session.json  what ran (bundle, source, sink, horizon, period), events (faults, stalls,
                   reconnects, with host times) and the closing summary
     can.log       CAN traffic in candump format, written by the CAN link when the sink is CAN
+    events.jsonl, status.jsonl, emg.bin   side logs for a live viewer (live_log.py)
 
 Rows are appended as targets go out and flushed at least once a second, so a session killed
 mid-way still leaves a readable log; session.json is rewritten at start and at close.
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast.online.errors import SessionLogError
+from gaitcast.online.live_log import EVENTS_NAME, JsonLinesWriter
 
 FORMAT = "gaitcast-session/1"
 CSV_NAME, META_NAME, CAN_LOG_NAME = "session.csv", "session.json", "can.log"
@@ -75,6 +77,7 @@ class SessionLogWriter:
         self._flush_s, self._last_flush = flush_s, time.monotonic()
         self.rows_written = 0
         self._write_meta()
+        self._events = JsonLinesWriter(self.folder / EVENTS_NAME)
         self.closed = False
 
     @property
@@ -110,7 +113,9 @@ class SessionLogWriter:
 
     def event(self, kind: str, t_us: int, **detail) -> None:
         """A fault, stall or policy action, kept in session.json in time order."""
-        self.meta["events"].append({"kind": kind, "t_us": int(t_us), **detail})
+        e = {"kind": kind, "t_us": int(t_us), **detail}
+        self.meta["events"].append(e)
+        self._events.write(e)
 
     def flush(self) -> None:
         if not self.closed:
@@ -123,6 +128,7 @@ class SessionLogWriter:
         self.meta["summary"] = summary
         self._fh.flush()
         self._fh.close()
+        self._events.close()
         self._write_meta()
         self.closed = True
 

@@ -1,0 +1,158 @@
+"""Start the view for a session: bind the address here (a port in use is an error before anything
+starts), then serve from a process of its own, so the view never holds the session's GIL.
+
+The child is `python -m gaitcast.view serve --fd N DIR`: it inherits the bound socket, lowers its
+priority (nice 10, SCHED_OTHER) and keeps off the CPU the session pins its loop to (the last one).
+"""
+from __future__ import annotations
+
+import errno
+import os
+import select
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from gaitcast.errors import ConfigError
+
+DEFAULT_PORT = 8765
+LOOPBACK = "127.0.0.1"
+
+
+def parse_address(spec, public: bool = False, flag: str = "--view") -> tuple[str, int]:
+    """'PORT' or 'HOST:PORT' -> (host, port). Anything but loopback needs `public`."""
+    text = str(spec if spec is not None else DEFAULT_PORT).strip()
+    host, sep, port_s = text.rpartition(":")
+    if not sep:
+        host = LOOPBACK
+    host = host.strip("[]") or LOOPBACK
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ConfigError(f"{flag} {text!r}: give a port (e.g. {flag} {DEFAULT_PORT}) or HOST:PORT; "
+                          "port 0 picks a free one") from None
+    if not 0 <= port <= 65535:
+        raise ConfigError(f"{flag} {text!r}: the port must be 0-65535")
+    if not _is_loopback(host) and not public:
+        raise ConfigError(f"{flag} {text!r}: {host} is reachable from the network; the view binds "
+                          f"{LOOPBACK} unless you also pass --view-public (anyone who can reach the "
+                          "address can watch the session), or reach it through `ssh -L`")
+    return host, port
+
+
+def _is_loopback(host: str) -> bool:
+    return host in ("localhost", "::1") or host.startswith("127.")
+
+
+def bind(host: str, port: int, flag: str = "--view") -> socket.socket:
+    fam = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(fam, socket.SOCK_STREAM)
+    try:
+        sock.bind((host, port))
+        sock.listen(16)
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise ConfigError(f"{flag}: port {port} on {host} is already in use (another view or "
+                              f"server); pick another port, e.g. {flag} {port + 1}, or 0 for a free one") from None
+        if exc.errno == errno.EACCES:
+            raise ConfigError(f"{flag}: no permission to bind port {port} on {host}; use a port "
+                              "above 1023") from None
+        raise ConfigError(f"{flag}: cannot bind {host}:{port} ({exc.strerror}); check the address") from None
+    return sock
+
+
+def public_warning(host: str) -> str | None:
+    if _is_loopback(host):
+        return None
+    return (f"warning: the view listens on {host}, reachable from the network: anyone who can "
+            "reach this machine can watch the session (no authentication)")
+
+
+def url_of(sock: socket.socket) -> str:
+    host, port = sock.getsockname()[:2]
+    shown = f"[{host}]" if ":" in host else host
+    return f"http://{shown}:{port}/"
+
+
+class ViewProcess:
+    """The live view of `folder` in a process of its own, on an already bound socket."""
+
+    def __init__(self, folder, sock: socket.socket):
+        self.folder, self.url = Path(folder), url_of(sock)
+        fd = sock.fileno()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "gaitcast.view", "serve", "--fd", str(fd), str(self.folder)],
+            pass_fds=(fd,), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=None)
+        sock.close()                       # the child holds it now
+        self._wait_ready(20.0)
+
+    def _wait_ready(self, timeout_s: float) -> None:
+        end = time.monotonic() + timeout_s
+        line = b""
+        while time.monotonic() < end and not line.endswith(b"\n"):
+            r, _, _ = select.select([self.proc.stdout], [], [], 0.2)
+            if r:
+                ch = os.read(self.proc.stdout.fileno(), 256)
+                if not ch:
+                    break
+                line += ch
+        if not line.startswith(b"ready"):
+            self.stop()
+            raise ConfigError(f"the view server did not start ({line.decode(errors='replace').strip() or 'no answer'}); "
+                              "run without --view, or see the error above")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stdout:
+            self.proc.stdout.close()
+
+
+def start_view(folder, spec, public: bool = False, print_fn=print, flag: str = "--view") -> ViewProcess:
+    """Bind `spec` ([HOST:]PORT), print where to open it, serve `folder` from a child process."""
+    host, port = parse_address(spec, public, flag)
+    sock = bind(host, port, flag)
+    warn = public_warning(host)
+    if warn:
+        print_fn(warn)
+    v = ViewProcess(folder, sock)
+    print_fn(f"view: open {v.url} in a browser (live, 10 updates/s; several tabs may watch)")
+    return v
+
+
+def serve_child(fd: int, folder) -> int:
+    """The child's side: keep out of the session's way, then serve until terminated."""
+    import signal
+
+    try:
+        os.nice(10)
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) >= 2:
+            os.sched_setaffinity(0, set(cpus[:-1]))     # the session's loop takes the last CPU
+    except (AttributeError, OSError):
+        pass
+    from gaitcast.view.server import LiveState, ViewServer
+
+    sock = socket.socket(fileno=fd)
+    srv = ViewServer(LiveState(folder), sock)
+    def _term(*_):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the session's; it stops the view after
+    os.write(1, b"ready " + url_of(sock).encode() + b"\n")
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    try:
+        srv.run()
+    except KeyboardInterrupt:
+        pass
+    return 0
