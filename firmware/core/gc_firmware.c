@@ -6,9 +6,11 @@
 
 void gc_config_default(gc_config_t *c) {
   c->watchdog_ms = 150; /* three missed 50 ms periods */
-  c->min_angle_cdeg = 0;
-  c->max_angle_cdeg = 12000;
-  c->max_rate_cdps = 50000; /* 500 deg/s: above a brisk walk's swing-phase knee velocity */
+  /* The same defaults as the host's gaitcast.limits.DEFAULT_LIMITS (reasons written there); a test
+   * checks that the two agree. */
+  c->min_angle_cdeg = -500;  /* -5 deg: room for goniometer offset below the extension stop */
+  c->max_angle_cdeg = 12000; /* 120 deg: the flexion stop of common knee orthoses */
+  c->max_rate_cdps = 60000;  /* 600 deg/s: above a brisk walk's swing-phase knee velocity */
 }
 
 void gc_config_limits_default(gc_config_limits_t *l) {

@@ -143,8 +143,9 @@ TEST(Firmware, RecoveryIsRateLimitedFromTheMeasuredAngle) {
   ASSERT_EQ(reply_cmd(t), GC_CMD_TELEMETRY);
   EXPECT_TRUE(t[3 + 17] & GC_FAULT_RATE_CLAMP);
   r.run_ms(10);
-  // 500 deg/s for 10 ms: 5 deg from where the joint was, not a jump to 0.
-  EXPECT_NEAR(r.fw.setpoint_deg, 55.0f, 0.6f);
+  // The default rate for 10 ms from where the joint was, not a jump to 0.
+  const float step = (float)r.fw.config.max_rate_cdps / 100.0f * 0.010f;
+  EXPECT_NEAR(r.fw.setpoint_deg, 60.0f - step, 0.6f);
 }
 
 TEST(Firmware, TickStampedBeforeTheTargetIsNotAWatchdogTrip) {

@@ -20,15 +20,16 @@ import numpy as np
 
 import gaitcast
 from gaitcast.errors import BundleError, ConfigError
+from gaitcast.limits import DEFAULT_LIMITS
 
 OPSET = 17
 SCHEMA_VERSION = 1
 PARITY_TOL = 1e-4
 
 DEFAULT_SAFETY = {
-    # Knee flexion range of a knee exoskeleton and a rate the actuator can follow; bundles carry
+    # The joint limits come from gaitcast.limits (their reasons are written there); bundles carry
     # them as data (override with `gaitcast export --min-angle/--max-angle/--max-rate`).
-    "min_angle_deg": -5.0, "max_angle_deg": 120.0, "max_rate_deg_s": 800.0, "hold_angle_deg": 0.0,
+    **DEFAULT_LIMITS.to_manifest(), "hold_angle_deg": 0.0,
 }
 DEFAULT_QUALITY = {
     # flat: a channel whose raw value does not change for 25 ms (a lost electrode / stuck ADC);

@@ -3,6 +3,7 @@ import json
 from pathlib import Path
 
 from gaitcast_sim import _firmware
+from gaitcast.limits import DEFAULT_LIMITS
 from gaitcast.link import protocol as P
 
 UART = json.loads((Path(__file__).resolve().parents[1] / "vectors" / "uart.json").read_text())
@@ -35,8 +36,9 @@ def test_watchdog_trips_after_watchdog_ms_and_recovery_rule():
     dev.receive(P.build_frame(P.ENABLE), now)
     measured = dev.angle_deg
     dev.receive(P.build_frame(P.SET_TARGET, P.pack_target(9, 0, 110.0, 0, 0)), now)
-    dev.advance(now + 20_000)  # 20 ms at 500 deg/s: the setpoint is 10 deg from the joint
-    assert abs(dev.setpoint_deg - (measured + 10.0)) < 1.1
+    dev.advance(now + 20_000)  # 20 ms at the default rate limit
+    step = DEFAULT_LIMITS.max_rate_deg_s * 0.020
+    assert abs(dev.setpoint_deg - (measured + step)) < 1.1
 
 
 def test_knee_parameters_are_checked():

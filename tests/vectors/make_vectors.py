@@ -84,7 +84,7 @@ def uart() -> dict:
         return P.build_frame(P.TELEMETRY, struct.pack(">HIIhhhBB", seq, t_emg, t_rx, 0, 0, 0, state,
                                                       faults))
 
-    cfg = P.Config(150, 0, 120, 500)
+    cfg = P.Config(150, -5, 120, 600)  # the defaults: gaitcast.limits.DEFAULT_LIMITS
     steps = [
         ("status in IDLE", P.build_frame(P.GET_STATUS), 1000, status(0, 0, 1, 0, 0, 1000)),
         ("target in IDLE", target(1, 10), 2000, nack(P.SET_TARGET, 3)),

@@ -10,6 +10,8 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+from gaitcast.limits import DEFAULT_LIMITS, Limits
+
 HEAD, TAIL = 0xAA, 0xBB
 MAX_LEN = 64  # CMD + PAYLOAD
 OVERHEAD = 5
@@ -73,10 +75,20 @@ def centi(x: float) -> int:
 
 @dataclass(frozen=True)
 class Config:
+    """SET_CONFIG / GET_CONFIG payload; the angle and rate defaults are `gaitcast.limits.DEFAULT_LIMITS`."""
     watchdog_ms: int = 150
-    min_angle_deg: float = 0.0
-    max_angle_deg: float = 120.0
-    max_rate_dps: float = 500.0
+    min_angle_deg: float = DEFAULT_LIMITS.min_deg
+    max_angle_deg: float = DEFAULT_LIMITS.max_deg
+    max_rate_dps: float = DEFAULT_LIMITS.max_rate_deg_s
+
+    @classmethod
+    def from_limits(cls, limits: Limits, watchdog_ms: int = 150) -> "Config":
+        limits.check_device()
+        return cls(watchdog_ms, limits.min_deg, limits.max_deg, limits.max_rate_deg_s)
+
+    @property
+    def limits(self) -> Limits:
+        return Limits(self.min_angle_deg, self.max_angle_deg, self.max_rate_dps)
 
     def pack(self) -> bytes:
         return _CONFIG.pack(self.watchdog_ms, centi(self.min_angle_deg), centi(self.max_angle_deg),
