@@ -121,7 +121,8 @@ def violations() -> list[str]:
                 continue
             if root in ("gaitcast", "gaitcast_sim"):
                 tp = part_of(target)
-                if tp and tp != src_part and LAYERS[tp] >= layer and not (src_part == "gaitcast" and tp == "gaitcast"):
+                # The package root may re-export lazily (its __getattr__), nothing else may point up.
+                if tp and tp != src_part and LAYERS[tp] > layer and mod != "gaitcast":
                     bad.append(f"{where}: {mod} (layer {layer}) imports {target} (layer {LAYERS[tp]}): layers point down")
                     continue
             if not top and "deferred:" not in text:

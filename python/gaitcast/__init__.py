@@ -16,7 +16,7 @@ from gaitcast.errors import GaitcastError  # noqa: E402
 def __getattr__(name):
     # Heavy parts load on first use so that `import gaitcast` stays fast and torch-free.
     if name == "Runtime":
-        from gaitcast.runtime import Runtime
+        from gaitcast.runtime import Runtime  # deferred: keeps `import gaitcast` light (no _core)
 
         return Runtime
     raise AttributeError(f"module 'gaitcast' has no attribute {name!r}")

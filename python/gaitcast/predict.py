@@ -180,29 +180,6 @@ def onnx_functions(bundle):
     return run_timing, run_model
 
 
-def torch_functions(timing, model, decoupled: bool):
-    """run_timing / run_model over torch modules: timing (B, C, L) -> (B, 2) phases (e.g. the
-    training side's TimingExport), model (B, C, L) -> (pattern, amplitude) or angle (GaitModelExport)."""
-    import torch
-
-    timing = timing.eval() if timing is not None else None
-    model = model.eval()
-
-    def run_timing(win):
-        with torch.no_grad():
-            return timing(torch.from_numpy(np.ascontiguousarray(win))).numpy()
-
-    def run_model(inp):
-        with torch.no_grad():
-            out = model(torch.from_numpy(np.ascontiguousarray(inp, np.float32)))
-        if decoupled:
-            g, amp = out
-            return {"pattern": g.numpy(), "amplitude": amp.numpy()}
-        return {"angle": (out[0] if isinstance(out, (tuple, list)) else out).numpy()}
-
-    return run_timing, run_model
-
-
 def runtime_predict(bundle, raw: np.ndarray, block_sizes=None, seed: int = 0) -> dict:
     """The C++ engine over a whole recording, fed in blocks (`block_sizes`: an int, 'random' for
     random sizes 1..4 strides, or None for one stride)."""

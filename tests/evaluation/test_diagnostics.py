@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from gaitcast.evaluation import diagnostics
+from gaitcast.training import diagnostics
 from gaitcast.evaluation.store import Store
 
 

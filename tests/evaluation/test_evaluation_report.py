@@ -2,7 +2,8 @@
 results.json laid out by hand to pin the ablation and threshold tables' structure."""
 import json
 
-from gaitcast.evaluation import grid, report, results_doc
+from gaitcast.apps import results_doc
+from gaitcast.evaluation import grid, report
 from gaitcast.evaluation.experiment import run_experiment
 
 

@@ -5,7 +5,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from gaitcast.evaluation import cell  # noqa: E402
-from gaitcast.evaluation.torch_models import training_config  # noqa: E402
+from gaitcast.training.evaluation_models import training_config  # noqa: E402
 
 from test_leakage import altered, unit  # noqa: E402
 

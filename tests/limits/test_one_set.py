@@ -22,7 +22,7 @@ def test_firmware_defaults_are_the_host_defaults():
 
 
 def test_protocol_and_bundle_defaults_are_the_limits_defaults():
-    from gaitcast.export import DEFAULT_SAFETY
+    from gaitcast.bundle.manifest import DEFAULT_SAFETY
     assert P.Config().limits == DEFAULT_LIMITS
     assert Limits.from_manifest(DEFAULT_SAFETY) == DEFAULT_LIMITS
 

@@ -58,8 +58,8 @@ def test_finetune_calibration_of_a_trained_run(tmp_path):
     pytest.importorskip("torch")
     from gaitcast.data import save_dataset, synth
     from gaitcast.data.recording import Dataset
-    from gaitcast.export import export_run
-    from gaitcast.online.calibrate import calibrate_bundle
+    from gaitcast.training.export import export_run
+    from gaitcast.apps.calibrate import calibrate_bundle
     from gaitcast.online.sources import ReplaySource
     from gaitcast.runtime import Runtime
     from gaitcast.training.config import load_config
@@ -91,7 +91,7 @@ def test_calibration_from_lsl_with_angle_labels_from_a_second_stream(tmp_path):
     import threading
 
     need_runtime()
-    from gaitcast.online import calibrate as C
+    from gaitcast.apps import calibrate as C
     from gaitcast.online.labels import LslAngleLabels
     from gaitcast.online.lsl_outlet import LslReplay
     from gaitcast.online.sources.lsl import LslSource

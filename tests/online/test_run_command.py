@@ -24,7 +24,7 @@ def test_sigterm_then_restart(tmp_path):
     need_runtime()
     from gaitcast.link import open_link
     from gaitcast.online.device_log import read_target_log
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
 
     data = save_recording(bundle_recording(repeats=2), tmp_path / "data")
     sim = SimulatorProcess(tmp_path / "sim", SimOptions(link="uart"))
@@ -66,7 +66,7 @@ def test_sigterm_then_restart(tmp_path):
 
 def test_run_over_can_writes_the_candump_log_and_report(tmp_path):
     need_runtime()
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
 
     data = save_recording(bundle_recording(), tmp_path / "data")
     sim = SimulatorProcess(tmp_path / "sim", SimOptions(link="can"))

@@ -13,7 +13,7 @@ from gaitcast.online.session_log import load_session
 def _run(tmp_path, link, recording=None, faults=(), speed=1.0, **kw):
     need_runtime()
     from gaitcast.online.session import OnlineSession
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
     from gaitcast.online.sinks import TargetSink
     from gaitcast.online.sources import ReplaySource
     from gaitcast.runtime import Runtime

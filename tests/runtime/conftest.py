@@ -37,7 +37,7 @@ def _export(out, rec, variant: str, seed: int):
     torch = pytest.importorskip("torch")
     from gaitcast import dsp
     from gaitcast.data.masks import subject_mask
-    from gaitcast.export import export_models, real_windows
+    from gaitcast.training.export import export_models, real_windows
     from gaitcast.training.models import Variant, build_model
     from gaitcast.training.models.proposed import GaitModelExport
     from gaitcast.training.models.timing import TimingExport, TimingPredictor

@@ -17,7 +17,7 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from gaitcast import dsp
-from gaitcast.export import write_bundle
+from gaitcast.bundle.manifest import write_bundle
 from gaitcast.predict import FIELDS, offline_predict, onnx_functions
 
 HERE = Path(__file__).resolve().parent

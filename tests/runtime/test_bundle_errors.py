@@ -5,7 +5,7 @@ import pytest
 
 import gaitcast
 from gaitcast.errors import BundleError
-from gaitcast.export import read_manifest
+from gaitcast.bundle.manifest import read_manifest
 
 
 def test_missing_model_file(bundle_copy):

@@ -11,8 +11,9 @@ pytest.importorskip("torch")
 
 import onnx  # noqa: E402
 
-from gaitcast.export import PARITY_TOL, _random_windows, onnx_vs_torch, real_windows  # noqa: E402
-from gaitcast.predict import offline_predict, onnx_functions, runtime_predict, torch_functions  # noqa: E402
+from gaitcast.training.export import PARITY_TOL, _random_windows, onnx_vs_torch, real_windows  # noqa: E402
+from gaitcast.predict import offline_predict, onnx_functions, runtime_predict  # noqa: E402
+from gaitcast.training.export import torch_functions  # noqa: E402
 from runtimehelpers import SMALL  # noqa: E402
 
 
@@ -77,7 +78,7 @@ def test_cpp_engine_in_random_blocks_matches_torch_engine_everywhere(exported, s
 
 def test_export_refuses_to_overwrite_and_writes_nothing_half(exported, tmp_path):
     from gaitcast.errors import ConfigError
-    from gaitcast.export import write_bundle
+    from gaitcast.bundle.manifest import write_bundle
 
     b, *_ = exported["none"]
     man = json.loads((b / "manifest.json").read_text())
@@ -96,7 +97,7 @@ def test_export_refuses_to_overwrite_and_writes_nothing_half(exported, tmp_path)
 def test_baselines_export_and_match_torch(name):
     import torch
 
-    from gaitcast.export import export_onnx, main_export_module
+    from gaitcast.training.export import export_onnx, main_export_module
     from gaitcast.training.models import build_model
 
     torch.manual_seed(0)
@@ -107,7 +108,7 @@ def test_baselines_export_and_match_torch(name):
 
 def test_a_model_onnx_cannot_express_is_refused_by_name():
     from gaitcast.errors import BundleError
-    from gaitcast.export import export_onnx, main_export_module
+    from gaitcast.training.export import export_onnx, main_export_module
     from gaitcast.training.models import build_model
 
     m = main_export_module(build_model("timesnet", SMALL["C"], SMALL["L"]).eval())

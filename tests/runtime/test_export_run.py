@@ -82,7 +82,7 @@ def test_export_int8_bundle_runs_and_records_its_deviation(run_and_data, capsys)
     import json
 
     from gaitcast.data.loaders import load_dataset
-    from gaitcast.export import export_run
+    from gaitcast.training.export import export_run
     from gaitcast.predict import runtime_predict
 
     parity = export_run(run, root / "int8", int8=True)
@@ -137,7 +137,7 @@ def test_export_w8_bundle_cpp_matches_onnxruntime_and_stays_near_float32(run_and
 def test_export_refuses_an_unknown_quantisation(run_and_data):
     run, _, root = run_and_data
     from gaitcast.errors import ConfigError
-    from gaitcast.export import export_run
+    from gaitcast.training.export import export_run
 
     with pytest.raises(ConfigError, match="unknown quantisation 'w4'"):
         export_run(run, root / "w4", quantize="w4")

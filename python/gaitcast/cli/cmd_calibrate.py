@@ -24,7 +24,7 @@ def register(sub) -> None:
 def run(args) -> int:
     import json
 
-    from gaitcast.online.calibrate import calibrate_bundle
+    from gaitcast.apps.calibrate import calibrate_bundle
     from gaitcast.online.sources import open_source
 
     labels = None

@@ -23,7 +23,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.online.demo import print_demo_summary, run_demo
+    from gaitcast.apps.demo import print_demo_summary, run_demo
 
     s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize)
     print_demo_summary(s, args.out)

@@ -28,13 +28,13 @@ def register(sub) -> None:
 
 
 def _recording(ds, key, target):
-    from gaitcast.cli.cmd_predict import _pick
+    from gaitcast.data.loaders import pick_recording
 
     if key is None and target is not None:
         for r in ds.recordings:
             if r.subject == target:
                 return r
-    return _pick(ds, key)
+    return pick_recording(ds, key)
 
 
 def run(args) -> int:
@@ -42,7 +42,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from gaitcast.errors import ConfigError
-    from gaitcast.export import export_run
+    from gaitcast.training.export import export_run
 
     kind = args.quantize or "none"
     if args.int8:

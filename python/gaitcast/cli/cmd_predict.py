@@ -25,26 +25,15 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _pick(ds, key):
-    from gaitcast.errors import DataError
-
-    if key is None:
-        return ds.recordings[0]
-    for r in ds.recordings:
-        if f"{r.subject}/{r.trial}" == key:
-            return r
-    raise DataError(f"no recording {key!r}; the data holds " + ", ".join(f"{r.subject}/{r.trial}" for r in ds.recordings))
-
-
 def run(args) -> int:
-    from gaitcast.data.loaders import load_dataset
+    from gaitcast.data.loaders import load_dataset, pick_recording
     from gaitcast.errors import BundleError, ConfigError
-    from gaitcast.export import read_manifest
+    from gaitcast.bundle.manifest import read_manifest
     from gaitcast import predict as P
 
     bundle = Path(args.bundle)
     man = read_manifest(bundle)  # the runtime's own checks, for every engine
-    rec = _pick(load_dataset(args.data), args.recording)
+    rec = pick_recording(load_dataset(args.data), args.recording)
     raw = P.recording_for_bundle(rec, man)
     if args.engine == "cpp":
         block = args.block
@@ -62,14 +51,13 @@ def run(args) -> int:
         run_path = args.run or (man.get("provenance") or {}).get("run")
         if not run_path or not Path(run_path).exists():
             raise BundleError(f"--engine torch needs the trained run: pass --run RUN (the bundle names {run_path!r})")
-        from gaitcast.training.run import load_run
-
-        from gaitcast.export import main_export_module
+        from gaitcast.training.export import main_export_module, torch_functions  # deferred: torch (train extra)
+        from gaitcast.training.run import load_run  # deferred: torch (train extra)
 
         r = load_run(run_path)
         timing = r.export_modules()[0] if man["models"].get("timing") else None
         model = main_export_module(r.model)
-        res = P.offline_predict(man, raw, *P.torch_functions(timing, model, man["variant"]["decoupled"]))
+        res = P.offline_predict(man, raw, *torch_functions(timing, model, man["variant"]["decoupled"]))
     P.write_csv(args.out, res)
     n = len(res["sample_index"])
     held = int(((res["flags"] & 8) > 0).sum()) if n else 0

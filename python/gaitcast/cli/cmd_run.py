@@ -110,7 +110,7 @@ def run(args) -> int:
         if spec == "can:virtual" or spec.startswith("can:virtual:"):
             # python-can's virtual bus lives inside one process: nothing outside this one could
             # answer on it, so the simulated actuator runs here, on a thread.
-            from gaitcast.online.simulator import InProcessCanSimulator
+            from gaitcast.apps.simulator import InProcessCanSimulator
 
             sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
             spec = sim.sink_spec

@@ -66,3 +66,13 @@ def load_dataset(path, format: str | None = None, **options) -> Dataset:
         return load_csv(p, **options)
     from gaitcast.data.c3d import load_c3d
     return load_c3d(p, **options)
+
+
+def pick_recording(ds, key: str | None):
+    """The recording named 'SUBJECT/TRIAL' in a dataset (the first one when key is None)."""
+    if key is None:
+        return ds.recordings[0]
+    for r in ds.recordings:
+        if f"{r.subject}/{r.trial}" == key:
+            return r
+    raise DataError(f"no recording {key!r}; the data holds " + ", ".join(f"{r.subject}/{r.trial}" for r in ds.recordings))

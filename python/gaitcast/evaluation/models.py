@@ -7,7 +7,7 @@ window start samples the evaluator scores (windows with a valid label); predict 
 per start: {"angle": (N,)} in degrees, plus "pattern", "mu", "sigma" for decoupled models.
 
 Names: the built-in `mean` and `ridge` (gaitcast.evaluation.ridge), the torch models of
-gaitcast.training (`TORCH_MODELS`, adapter in gaitcast.evaluation.torch_models), or "module:function"
+gaitcast.training (`TORCH_MODELS`, adapter in gaitcast.training.evaluation_models), or "module:function"
 for a lab's own model.
 """
 from __future__ import annotations
@@ -48,7 +48,7 @@ def resolve(name: str) -> Callable[[FitTask], Fitted]:
     """The fit function of a model name (see the module docstring)."""
     target = BUILTIN.get(name)
     if target is None and name in TORCH_MODELS:
-        target = "gaitcast.evaluation.torch_models:fit"
+        target = "gaitcast.training.evaluation_models:fit"
     if target is None and ":" in name:
         target = name
     if target is None:

@@ -24,6 +24,8 @@ from gaitcast.errors import ConfigError
 from gaitcast.evaluation import cell
 from gaitcast.evaluation.store import Store
 
+WORKER_THREADS_ENV = "GAITCAST_WORKER_THREADS"
+
 BACKENDS = ("local", "dask", "serial")
 
 
@@ -91,12 +93,8 @@ def _die_with(parent: int) -> None:
 
 def _run_one(u: dict, work_dir: str, threads: int) -> dict:
     _init_worker(threads)
-    try:
-        import torch  # noqa: F401  - only when installed; keep intra-op threads per worker bounded
-
-        torch.set_num_threads(threads)
-    except ImportError:
-        pass
+    # Models that use threads (torch, through gaitcast.training.evaluation_models) read this bound.
+    os.environ[WORKER_THREADS_ENV] = str(threads)
     return cell.execute(u, work_dir)
 
 

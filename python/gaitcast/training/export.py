@@ -1,13 +1,12 @@
-"""Export a trained run to a bundle: timing.onnx + model.onnx + manifest.json (docs/bundle.md).
+"""Export a trained run to a bundle (docs/bundle.md): trace the torch modules to ONNX and check ONNX
+Runtime against torch.
 
-`write_bundle` is the one place a manifest is written (the export command and the test fixtures use
-it); `export_onnx` traces a torch module to one self-contained, checker-clean ONNX file (opset 17);
-`export_run` does both for a run trained by gaitcast.training and checks ONNX Runtime against torch
-on random and real windows (<= 1e-4).
+`export_onnx` traces a torch module to one self-contained, checker-clean ONNX file (opset 17);
+`export_run` does it for a run trained by gaitcast.training, checks ONNX Runtime against torch on
+random and real windows (<= 1e-4) and writes the bundle with gaitcast.bundle.manifest.write_bundle.
 """
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import math
@@ -17,120 +16,20 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 
-import gaitcast
+from gaitcast.bundle.manifest import DEFAULT_QUALITY, DEFAULT_SAFETY, _random_windows, read_manifest, \
+    real_windows, sha256_bytes, write_bundle
 from gaitcast.errors import BundleError, ConfigError
-from gaitcast.limits import DEFAULT_LIMITS
+
+__all__ = ["DEFAULT_QUALITY", "DEFAULT_SAFETY", "read_manifest", "real_windows", "sha256_bytes", "write_bundle",
+           "export_onnx", "export_models", "export_run", "onnx_vs_torch", "main_export_module", "torch_functions"]
 
 OPSET = 17
-SCHEMA_VERSION = 1
+
+
 PARITY_TOL = 1e-4
-
-DEFAULT_SAFETY = {
-    # The joint limits come from gaitcast.limits (their reasons are written there); bundles carry
-    # them as data (override with `gaitcast export --min-angle/--max-angle/--max-rate`).
-    **DEFAULT_LIMITS.to_manifest(), "hold_angle_deg": 0.0,
-}
-DEFAULT_QUALITY = {
-    # flat: a channel whose raw value does not change for 25 ms (a lost electrode / stuck ADC);
-    # saturation: off unless the amplifier's range is given (`--saturation`), in raw units.
-    "flat_s": 0.025, "flat_eps": 0.0, "saturation_abs": None, "gap_tolerance_samples": 0.5,
-}
-
-
-def sha256_bytes(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def _model_entry(name: str, data: bytes, outputs, prepack: bool = True) -> dict:
-    # prepack_weights false: ONNX Runtime's weight prepacking off, which streams the float32 heads
-    # faster at batch 1 (docs/bundle.md "Speed"); quantised ops (MatMulNBits) need it on.
-    return {"file": name, "sha256": sha256_bytes(data), "size_bytes": len(data), "input": "window",
-            "outputs": list(outputs), "prepack_weights": bool(prepack)}
-
-
-def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, horizon: int, design,
-                 mean, std, model_onnx: bytes, decoupled: bool, activation_filter: bool,
-                 timing_onnx: bytes | None = None, mask=None, safety: dict | None = None,
-                 quality: dict | None = None, provenance: dict | None = None,
-                 overwrite: bool = False, quantization: dict | None = None) -> Path:
-    """Write a bundle folder atomically (a temporary folder renamed into place: never half-written)."""
-    out = Path(out)
-    channels = [str(c) for c in channels]
-    C = len(channels)
-    if C < 1:
-        raise ConfigError("bundle needs at least one channel name")
-    mean, std = np.asarray(mean, float).ravel(), np.asarray(std, float).ravel()
-    if mean.shape != (C,) or std.shape != (C,):
-        raise ConfigError(f"calibration mean/std must have {C} values (one per channel), got {mean.shape}/{std.shape}")
-    if activation_filter and (mask is None or timing_onnx is None):
-        raise ConfigError("the activation filter needs the principal mask and the timing predictor")
-    if mask is not None:
-        mask = np.asarray(mask, float)
-        if mask.ndim != 2 or mask.shape[1] != C:
-            raise ConfigError(f"activation mask must be (bins, {C}), got {mask.shape}")
-    design_d = design.to_dict() if hasattr(design, "to_dict") else dict(design)
-    model_outputs = ["pattern", "amplitude"] if decoupled else ["angle"]
-    manifest = {
-        "format": "gaitcast-bundle",
-        "schema_version": SCHEMA_VERSION,
-        "channels": channels,
-        "fs_hz": float(fs),
-        "window": {"length": int(window_length), "stride": int(stride), "horizon": int(horizon),
-                   "window_s": window_length / fs, "stride_s": stride / fs, "horizon_s": horizon / fs,
-                   "layout": "(1, C, L) float32, channels first; window ending at sample e covers [e-L+1, e]"},
-        "filter": design_d,
-        "calibration": {"mean": mean.tolist(), "std": std.tolist()},
-        "activation_mask": ({"bins": int(mask.shape[0]), "values": mask.tolist()} if mask is not None else None),
-        "variant": {"decoupled": bool(decoupled), "activation_filter": bool(activation_filter)},
-        "models": {
-            "timing": (_model_entry("timing.onnx", timing_onnx, ["phase"], quantization is not None)
-                       if timing_onnx is not None else None),
-            "model": _model_entry("model.onnx", model_onnx, model_outputs, quantization is not None),
-        },
-        "quantization": quantization,
-        "output": {
-            "quantity": "knee flexion angle (flexion positive)", "units": "deg",
-            "horizon_s": horizon / fs,
-            "formula": "angle = mu * pattern + sigma" if decoupled else "angle",
-            "angle_scale": 1.0, "angle_offset": 0.0,
-            "timing": "phase = [phase_start, phase_end] in [0, 1) of the window's first and last sample",
-        },
-        "safety": {**DEFAULT_SAFETY, **(safety or {})},
-        "quality": {**DEFAULT_QUALITY, **(quality or {})},
-        "provenance": {"gaitcast_version": gaitcast.__version__, **(provenance or {})},
-    }
-    if out.exists():
-        if not overwrite:
-            raise ConfigError(f"{out} exists; pass --force (overwrite=True) to replace it")
-        if not (out / "manifest.json").is_file():
-            raise ConfigError(f"{out} exists and is not a bundle; refusing to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a bundle is an ordinary folder
-    try:
-        (tmp / "model.onnx").write_bytes(model_onnx)
-        if timing_onnx is not None:
-            (tmp / "timing.onnx").write_bytes(timing_onnx)
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
-
-
-def read_manifest(bundle) -> dict:
-    """The manifest of a bundle after the runtime's own checks (schema, fields, sizes, hashes)."""
-    from gaitcast import _core
-
-    bundle = Path(bundle)
-    _core.runtime.check_bundle(str(bundle))
-    return json.loads((bundle / "manifest.json").read_text())
 
 
 class PhaseFromCircle:
@@ -298,12 +197,6 @@ def onnx_vs_torch(module, onnx_bytes: bytes, windows: np.ndarray) -> float:
     return worst
 
 
-def _random_windows(n: int, channels: int, length: int, seed: int = 0) -> np.ndarray:
-    # Rectified, z-scored sEMG is non-negative-ish with unit spread: |N(0,1)| - 0.8 covers it.
-    rng = np.random.default_rng(seed)
-    return (np.abs(rng.standard_normal((n, channels, length))) - 0.8).astype(np.float32)
-
-
 def export_models(out, *, model, channels, fs: float, window_length: int, stride: int, horizon: int,
                   design, mean, std, decoupled: bool, activation_filter: bool, timing=None, mask=None,
                   real_windows=None, safety=None, quality=None, provenance=None, overwrite=False,
@@ -314,11 +207,11 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
     and write the bundle. Returns the parity figures; raises BundleError when ONNX and torch differ
     by more than PARITY_TOL.
 
-    quantize: 'none', 'int8' or 'w8' (gaitcast.quantize; `int8=True` is 'int8'). The float32 export
+    quantize: 'none', 'int8' or 'w8' (gaitcast.bundle.quantize; `int8=True` is 'int8'). The float32 export
     is gated first; the quantised one is an approximation of it, so its deviation from torch is
     measured and recorded, not gated, and with `accuracy_recording` (a Recording with the true angle
     at the bundle's channels and rate) so is its accuracy cost against float32 (RMSE, C++ runtime)."""
-    from gaitcast.quantize import SCHEMES, accuracy_cost, check_kind, quantize as quantize_bytes
+    from gaitcast.bundle.quantize import SCHEMES, accuracy_cost, check_kind, quantize as quantize_bytes
 
     qkind = check_kind("int8" if int8 and quantize == "none" else quantize)
     if int8 and qkind != "int8":
@@ -366,21 +259,10 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
 
 
 def quantize_int8(onnx_bytes: bytes) -> bytes:
-    """Kept for callers of the first API: gaitcast.quantize.quantize_int8."""
-    from gaitcast.quantize import quantize_int8 as q
+    """Kept for callers of the first API: gaitcast.bundle.quantize.quantize_int8."""
+    from gaitcast.bundle.quantize import quantize_int8 as q
 
     return q(onnx_bytes)
-
-
-def real_windows(raw: np.ndarray, fs: float, design, mean, std, length: int, n: int = 8) -> np.ndarray:
-    """n preprocessed (z-scored) windows (n, C, L) spread over a raw recording (n_samples, C)."""
-    from gaitcast import dsp
-
-    x = dsp.preprocess(np.asarray(raw, np.float32), design, np.asarray(mean), np.asarray(std))
-    if len(x) < length:
-        raise ConfigError(f"recording of {len(x)} samples is shorter than one window ({length})")
-    ends = np.linspace(length - 1, len(x) - 1, n).astype(int)
-    return np.stack([x[e - length + 1:e + 1].T for e in ends]).astype(np.float32)
 
 
 def main_export_module(net):
@@ -441,3 +323,24 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
                          quality=quality, provenance=json.loads(json.dumps(prov, default=str)),
                          overwrite=overwrite, int8=int8, quantize=quantize,
                          accuracy_recording=accuracy_recording)
+
+
+def torch_functions(timing, model, decoupled: bool):
+    """run_timing / run_model over torch modules: timing (B, C, L) -> (B, 2) phases (e.g. the
+    training side's TimingExport), model (B, C, L) -> (pattern, amplitude) or angle (GaitModelExport)."""
+    timing = timing.eval() if timing is not None else None
+    model = model.eval()
+
+    def run_timing(win):
+        with torch.no_grad():
+            return timing(torch.from_numpy(np.ascontiguousarray(win))).numpy()
+
+    def run_model(inp):
+        with torch.no_grad():
+            out = model(torch.from_numpy(np.ascontiguousarray(inp, np.float32)))
+        if decoupled:
+            g, amp = out
+            return {"pattern": g.numpy(), "amplitude": amp.numpy()}
+        return {"angle": (out[0] if isinstance(out, (tuple, list)) else out).numpy()}
+
+    return run_timing, run_model

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from gaitcast.bench._common import add_json_arg, pin_one_core, write_json
+from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
 
 STAGES = ("filter", "timing", "masking", "model", "safety", "total")
 
@@ -47,7 +47,7 @@ def _make_bundle(tmp, C: int, fs: float, raw, quantize: str = "none"):
     import torch
 
     from gaitcast import dsp
-    from gaitcast.export import export_models
+    from gaitcast.training.export import export_models
     from gaitcast.training.models import build_model
     from gaitcast.training.models.proposed import GaitModelExport
     from gaitcast.training.models.timing import TimingExport, TimingPredictor
@@ -100,7 +100,7 @@ def stream_read_gbps(nbytes: int, seconds: float = 0.4) -> float:
 
 
 def _weights(bundle) -> int:
-    from gaitcast.quantize import weight_bytes
+    from gaitcast.bundle.quantize import weight_bytes
 
     return sum(weight_bytes(f) for f in (Path(bundle) / "timing.onnx", Path(bundle) / "model.onnx") if f.is_file())
 
@@ -183,7 +183,7 @@ def run(args) -> int:
     model = timing = None
     rec = test_recs = None
     if args.data:
-        from gaitcast.cli.cmd_predict import _pick
+        from gaitcast.data.loaders import pick_recording
         from gaitcast.data.loaders import load_dataset
 
         ds = load_dataset(args.data)
@@ -193,12 +193,12 @@ def run(args) -> int:
                 raise ConfigError(f"no recording of subject {args.recording!r} in {args.data}; it holds "
                                   + ", ".join(sorted({r.subject for r in ds.recordings})))
         else:
-            test_recs = [_pick(ds, args.recording)]
+            test_recs = [pick_recording(ds, args.recording)]
         rec = test_recs[0]
     if args.bundle:
         bundle = Path(args.bundle)
     elif args.run:
-        from gaitcast.export import export_run
+        from gaitcast.training.export import export_run
         from gaitcast.training.run import load_run
 
         bundle = Path(tmp.name) / "bundle"
@@ -325,7 +325,7 @@ def run(args) -> int:
               f"angle deviation from float32 over the recording: max {dev.max():.3f} deg, mean {dev.mean():.3f} deg"
               + ("" if args.run else " (random weights: not an accuracy figure)"))
         if rec is not None and args.run:
-            from gaitcast.quantize import pooled_accuracy_cost
+            from gaitcast.bundle.quantize import pooled_accuracy_cost
 
             acc = pooled_accuracy_cost(bundle, qb, test_recs)
             quant[k]["accuracy"] = acc

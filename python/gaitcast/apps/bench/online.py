@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from gaitcast.bench._common import add_json_arg, write_json
+from gaitcast.apps.bench._common import add_json_arg, write_json
 
 GOAL_P99_MS = 5.0
 GOAL_LEAD_MS = 40.0
@@ -124,7 +124,7 @@ def _machine(label: str) -> dict:
 def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
     from gaitcast.online.keep_awake import KeepAwake
     from gaitcast.online.session import OnlineSession
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
     from gaitcast.online.sinks import TargetSink
     from gaitcast.online.sources import ReplaySource
 

@@ -10,8 +10,12 @@ fine-tuning keeps finetune.epochs, the paper's 10, unless the overrides change i
 from __future__ import annotations
 
 import copy
+import os
 
 import numpy as np
+import torch
+
+from gaitcast.evaluation.runner import WORKER_THREADS_ENV
 
 from gaitcast.errors import ConfigError
 
@@ -62,6 +66,9 @@ class TorchFitted:
 def fit(task):
     from gaitcast.training.run import train_pipeline
 
+    threads = os.environ.get(WORKER_THREADS_ENV)  # set by the grid's worker: bound intra-op threads
+    if threads:
+        torch.set_num_threads(int(threads))
     cfg = training_config(task.config)
     work = task.work_dir
     resume = bool(work is not None and (work / "checkpoints").is_dir())

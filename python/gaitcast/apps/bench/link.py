@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from gaitcast.bench._common import add_json_arg, write_json
+from gaitcast.apps.bench._common import add_json_arg, write_json
 
 GOAL_P99_MS = 1.0
 

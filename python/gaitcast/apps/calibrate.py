@@ -186,7 +186,7 @@ def calibrate_bundle(bundle, source, out, rest_s: float = 20.0, walk_s: float = 
         except ImportError as exc:
             raise ConfigError(f"calibration: fine-tuning needs torch ({exc}); install gaitcast[train] or "
                               "pass --no-finetune") from exc
-        from gaitcast.export import export_run
+        from gaitcast.training.export import export_run
 
         walk_rec = Recording(walk, fs, angle, afs, channels, CALIB_SUBJECT, "walk")
         progress("calibration 3/3: fine-tune (Step 3) and export the new bundle")

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from gaitcast.bench._common import add_json_arg, pin_one_core, write_json
+from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
 
 
 def register(sub) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 
-from gaitcast.bench._common import add_json_arg, pin_one_core, write_json
+from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
 
 
 def register(sub) -> None:

@@ -81,10 +81,10 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
     import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
     from gaitcast.data import save_dataset
     from gaitcast.data import synth
-    from gaitcast.export import export_run
+    from gaitcast.training.export import export_run
     from gaitcast.online.report import json_clean, write_report
     from gaitcast.online.session import OnlineSession
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
     from gaitcast.online.sinks import TargetSink
     from gaitcast.online.sources import ReplaySource
     from gaitcast.runtime import Runtime
