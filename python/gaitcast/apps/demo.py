@@ -87,7 +87,7 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
             shutil.rmtree(out / old)
     viewer = None
     if view is not None:
-        from gaitcast.view.launch import start_view
+        from gaitcast.view.launch import start_view  # deferred: the view's server, only with --view
 
         viewer = start_view(out / "session", view, view_public, print_fn=lambda m: print_fn(m, flush=True))
     try:

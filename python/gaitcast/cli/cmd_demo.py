@@ -1,6 +1,8 @@
 """`gaitcast demo [--quick] [--out DIR] [--link uart|can]`: the whole system, no hardware."""
 from __future__ import annotations
 
+from gaitcast.view.cli_args import add_view_option
+
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="train, export, and run online against the simulated exoskeleton",
@@ -19,8 +21,6 @@ def register(sub) -> None:
                    help="bundle weights (gaitcast export --quantize): w8 (default) = 8-bit block "
                         "weights for the fully connected layers, about half the float32 compute for "
                         "< 0.1 deg of angle; none = float32")
-    from gaitcast.view.cli_args import add_view_option
-
     add_view_option(p, optional_port=True, what="watch the streamed session live")
     p.set_defaults(func=run)
 

@@ -2,10 +2,10 @@
 in the view's page (`--view`)."""
 from __future__ import annotations
 
+from gaitcast.view.cli_args import add_view_option
+
 
 def register(sub) -> None:
-    from gaitcast.view.cli_args import add_view_option
-
     p = sub.add_parser("report", help="redraw the report and figures of an online session",
                        description="Read SESSION/session.csv and session.json (written by "
                                    "`gaitcast run --log` or `gaitcast demo`) and write report.md, "
@@ -21,7 +21,7 @@ def register(sub) -> None:
 def run(args) -> int:
     if args.view is not None:
         return _replay(args)
-    from gaitcast.online.report import write_report
+    from gaitcast.online.report import write_report  # deferred: matplotlib, only to draw
 
     s = write_report(args.session, args.out)
     print(f"report: {s['targets']} targets, e2e p50 {s['e2e_p50_ms']:.3f} ms p99 {s['e2e_p99_ms']:.3f} ms, "
@@ -31,8 +31,8 @@ def run(args) -> int:
 
 
 def _replay(args) -> int:
-    from gaitcast.view.launch import bind, parse_address, public_warning, url_of
-    from gaitcast.view.server import ReplayState, ViewServer
+    from gaitcast.view.address import bind, parse_address, public_warning, url_of  # deferred: with the server
+    from gaitcast.view.server import ReplayState, ViewServer  # deferred: numpy and the server, only to serve
 
     host, port = parse_address(args.view, args.view_public)
     state = ReplayState(args.session)          # a bad folder fails before the port is taken

@@ -5,6 +5,8 @@ import sys
 import time
 from pathlib import Path
 
+from gaitcast.view.cli_args import add_view_option
+
 
 def register(sub) -> None:
     p = sub.add_parser("run", help="run a bundle online: sEMG source -> runtime loop -> exoskeleton",
@@ -34,8 +36,6 @@ def register(sub) -> None:
                    help="a SCHED_IDLE busy loop on every CPU during the session, so a virtual machine's idle "
                         "vCPUs never halt (waking them is the host's, uncounted as steal; docs/online.md)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    from gaitcast.view.cli_args import add_view_option
-
     add_view_option(p, optional_port=False, what="watch the session live")
     p.set_defaults(func=run)
 
@@ -98,7 +98,7 @@ def run(args) -> int:
     log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
     view = None
     if args.view is not None:      # first: a port in use is an error before anything starts
-        from gaitcast.view.launch import start_view
+        from gaitcast.view.launch import start_view  # deferred: the view's server and numpy, only with --view
 
         view = start_view(log, args.view, args.view_public, print_fn=lambda m: print(m, flush=True))
     try:

@@ -1,11 +1,11 @@
 """`gaitcast view SESSION_DIR`: the live view of a session another process is writing."""
 from __future__ import annotations
 
+from gaitcast.view.address import DEFAULT_PORT
+from gaitcast.view.cli_args import add_public_flag
+
 
 def register(sub) -> None:
-    from gaitcast.view.cli_args import add_public_flag
-    from gaitcast.view.launch import DEFAULT_PORT
-
     p = sub.add_parser("view", help="watch a running session (another process's log) in a web page",
                        description="Serve the live view of SESSION_DIR (written by `gaitcast run --log`, "
                                    "`gaitcast demo` or gaitcast-rt) by following its log as it grows, "
@@ -19,8 +19,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.view.launch import bind, parse_address, public_warning, url_of
-    from gaitcast.view.server import LiveState, ViewServer
+    from gaitcast.view.address import bind, parse_address, public_warning, url_of  # deferred: with the server
+    from gaitcast.view.server import LiveState, ViewServer  # deferred: numpy and the server, only to serve
 
     host, port = parse_address(args.port, args.view_public, "--port")
     sock = bind(host, port, "--port")

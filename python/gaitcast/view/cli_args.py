@@ -1,7 +1,7 @@
 """The view's command-line options, shared by run, demo, view and report."""
 from __future__ import annotations
 
-from gaitcast.view.launch import DEFAULT_PORT
+from gaitcast.view.address import DEFAULT_PORT
 
 
 def add_public_flag(p) -> None:

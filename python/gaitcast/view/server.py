@@ -11,6 +11,7 @@ nothing is dropped after `CLIENT_TIMEOUT_S`.
 """
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import socket
@@ -21,6 +22,8 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from urllib.parse import parse_qs, urlsplit
 
+from gaitcast.online.errors import SessionLogError
+from gaitcast.online.session_log import CSV_NAME
 from gaitcast.view.emg import EmgStore
 from gaitcast.view.follow import SessionFollower
 from gaitcast.view.snapshot import build, row_time, t0_of
@@ -83,9 +86,6 @@ class ReplayState:
     mode = "replay"
 
     def __init__(self, folder):
-        from gaitcast.online.errors import SessionLogError
-        from gaitcast.online.session_log import CSV_NAME
-
         self.follow = _Follow(folder)
         if not (self.follow.f.folder / CSV_NAME).is_file():
             raise SessionLogError(f"{self.follow.f.folder / CSV_NAME} not found: pass the folder that "
@@ -107,8 +107,6 @@ class ReplayState:
         self._lock = threading.Lock()   # the stores are read by one request at a time
 
     def at(self, t_s: float) -> dict:
-        import bisect
-
         if self.t0 is None:
             return build(self.follow.f, self.follow.emg, "replay", n_rows=0, t_us=0.0)
         t_us = self.t0 + min(max(t_s, 0.0), (self.t_end - self.t0) / 1e6) * 1e6
