@@ -36,6 +36,9 @@ def register(sub) -> None:
     p.add_argument("--keep-cpus-awake", action="store_true",
                    help="a SCHED_IDLE busy loop on every CPU during the session, so a VM's idle vCPUs never halt "
                         "(their wake-up is the host's, uncounted as steal; docs/online.md)")
+    p.add_argument("--view", action="store_true",
+                   help="also measure what the live view costs: sessions without a viewer, with the view and "
+                        "3 viewers (one stuck), and without again; reports total p99 and misses of each")
     p.add_argument("--out", help="keep the session log, device logs and report.md here (default: a temporary folder)")
     add_json_arg(p)
     p.set_defaults(func=run)
@@ -121,7 +124,7 @@ def _machine(label: str) -> dict:
             f"load_avg_{label}": [round(v, 2) for v in load]}
 
 
-def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
+def _session(rt, rec, args, folder: Path, viewed: bool = False) -> tuple[dict, dict, str]:
     from gaitcast.online.keep_awake import KeepAwake
     from gaitcast.online.session import OnlineSession
     from gaitcast.apps.simulator import SimOptions, SimulatorProcess
@@ -129,7 +132,7 @@ def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
     from gaitcast.online.sources import ReplaySource
 
     sim = SimulatorProcess(folder / "device", SimOptions(link=args.link))   # the demo's simulator
-    sink = None
+    sink = viewers = None
     awake = KeepAwake().start() if args.keep_cpus_awake else None
     try:
         sink = TargetSink(sim.sink_spec, can_log=folder / "session" / "can.log" if args.link == "can" else None)
@@ -137,6 +140,10 @@ def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
                                 duration_s=args.duration, device_log=sim.target_log,
                                 meta={"command": "gaitcast " + " ".join(sys.argv[1:]), "recording": rec.key,
                                       "keep_cpus_awake": awake.cpus if awake else []})
+        if viewed:
+            from gaitcast.apps.bench._view_cost import Viewers  # deferred: the view's server, only with --view
+
+            viewers = Viewers(folder / "session", args.duration)
         s = session.run()
         if awake is not None:
             s["keep_cpus_awake"] = {"cpus": awake.cpus, "running_at_end": awake.running}
@@ -146,7 +153,24 @@ def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
         if sink is not None:
             sink.close()
         device = sim.stop()
+        if viewers is not None:
+            s["viewer_updates"] = viewers.stop()
     return s, device, sim.realtime
+
+
+def _view_arms(rt, rec, args, folder: Path, first: dict) -> list[dict]:
+    """The no-viewer session just run, then one with the view and viewers, then one without."""
+    from gaitcast.apps.bench._view_cost import ARMS, arm_summary  # deferred: the view, only with --view
+
+    arms = [arm_summary(ARMS[0][0], False, first, None)]
+    for name, viewed in ARMS[1:]:
+        sub = folder / ("viewed" if viewed else "unviewed-2")
+        for old in ("session", "device"):
+            if (sub / old).is_dir():
+                shutil.rmtree(sub / old)
+        s, _, _ = _session(rt, rec, args, sub, viewed=viewed)
+        arms.append(arm_summary(name, viewed, s, s.get("viewer_updates")))
+    return arms
 
 
 def _fmt(v, nd=3) -> str:
@@ -222,6 +246,7 @@ def run(args) -> int:
     try:
         start = _machine("start")
         s, device, sim_rt = _session(rt, rec, args, folder)
+        view_arms = _view_arms(rt, rec, args, folder, s) if args.view else None
         end = _machine("end")
         if args.out:
             write_report(folder / "session")
@@ -250,6 +275,11 @@ def run(args) -> int:
         "session": s,
     }
     _report(fig, s)
+    if view_arms is not None:
+        from gaitcast.apps.bench._view_cost import report, verdict  # deferred: the view, only with --view
+
+        fig["view_cost"] = {"arms": view_arms, **verdict(view_arms)}
+        report(view_arms, fig["view_cost"])
     if args.out:
         print(f"session log, device logs and report.md: {folder}")
     write_json(args.json, json_clean(fig))
