@@ -93,8 +93,9 @@ def build(follower, emg, mode: str, n_rows: int | None = None, t_us: float | Non
     out["latency"] = _latency(tail, t_us)
     out["series"] = _series(tail, t0, t_us, horizon_ms) if t0 is not None else None
     out["device"] = _device(tail)
-    out["policy"], out["link_errors"], out["status_counters"] = _status(follower.status, t_us)
-    ev = [e for e in follower.events if e.get("t_us", 0) <= t_us]
+    upto = t_us if mode == "replay" else math.inf     # live: everything read so far
+    out["policy"], out["link_errors"], out["status_counters"] = _status(follower.status, upto)
+    ev = [e for e in follower.events if e.get("t_us", 0) <= upto]
     out["events_total"] = len(ev)
     out["holds"] = sum(1 for e in ev if e.get("kind") == "hold")
     out["events"] = [{"t_s": _n((e["t_us"] - t0) / 1e6, 2) if t0 is not None else None,
