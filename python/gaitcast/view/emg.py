@@ -8,6 +8,7 @@ not changed by more than `quality.flat_eps` (flat: at least `quality.flat_s`, th
 """
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -85,7 +86,7 @@ class EmgStore:
 
     def upto(self, t_us: float) -> int:
         """Number of bins at or before host time t_us."""
-        return int(np.searchsorted(np.asarray(self.t_us), t_us, side="right"))
+        return bisect.bisect_right(self.t_us, t_us)
 
     def view(self, t_now_us: float, span_s: float, t0_us: float, n: int | None = None) -> dict:
         """The last `span_s` seconds of envelopes up to bin n (all by default) and the flags at its end."""
@@ -93,9 +94,12 @@ class EmgStore:
         if n == 0:
             return {"t_s": [], "env": [[] for _ in range(self.c)], "flags": [_no_flags() for _ in range(self.c)],
                     "saturation_check": self.sat is not None}
-        t = np.asarray(self.t_us[:n])
-        lo = int(np.searchsorted(t, t_now_us - span_s * 1e6, side="left"))
+        lo = bisect.bisect_left(self.t_us, t_now_us - span_s * 1e6, 0, n)
         lo_s = max(0, lo - SMOOTH_BINS + 1)
+        fl = min(bisect.bisect_right(self.t_us, self.t_us[n - 1] - FLAG_WINDOW_S * 1e6, 0, n), n - 1)
+        lo_s = min(lo_s, fl)
+        lo = max(lo, lo_s)
+        t = np.asarray(self.t_us[lo_s:n])    # only the bins shown (a long session has many)
         ms = np.vstack(self.ms[lo_s:n])
         k = SMOOTH_BINS
         csum = np.cumsum(np.nan_to_num(ms), axis=0)
@@ -104,8 +108,6 @@ class EmgStore:
         start = np.maximum(0, idx + 1 - k)
         env = np.sqrt((csum[idx + 1] - csum[start]) / (idx + 1 - start)[:, None])
         # the flags over the last FLAG_WINDOW_S
-        fl = int(np.searchsorted(t, t[n - 1] - FLAG_WINDOW_S * 1e6, side="right"))
-        fl = min(fl, n - 1)
         nonfin = np.vstack(self.nonfinite[fl:n]).sum(axis=0)
         maxabs = np.nanmax(np.vstack(self.maxabs[fl:n]), axis=0) if n > fl else np.full(self.c, np.nan)
         run = np.vstack(self.flatrun[fl:n]).max(axis=0)
@@ -118,7 +120,7 @@ class EmgStore:
                 "rms": _num(env[-1, j]) if env.shape[0] else None,
                 "max_abs": _num(maxabs[j]),
             })
-        return {"t_s": [round((v - t0_us) / 1e6, 3) for v in t[lo:n]],
+        return {"t_s": [round((v - t0_us) / 1e6, 3) for v in t[lo - lo_s:]],
                 "env": [[_num(v) for v in env[:, j]] for j in range(self.c)],
                 "flags": flags, "saturation_check": self.sat is not None}
 

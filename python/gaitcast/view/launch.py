@@ -12,6 +12,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -86,6 +87,15 @@ def serve_child(fd: int, folder) -> int:
 
     signal.signal(signal.SIGTERM, _term)
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the session's; it stops the view after
+    parent = os.getppid()
+
+    def orphaned():          # the session's process died without stopping the view: stop too
+        while not srv.stopping.wait(1.0):
+            if os.getppid() != parent:
+                os.kill(os.getpid(), signal.SIGTERM)
+                return
+
+    threading.Thread(target=orphaned, name="gaitcast-view-parent", daemon=True).start()
     os.write(1, b"ready " + url_of(sock).encode() + b"\n")
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
