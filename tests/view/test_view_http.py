@@ -148,3 +148,24 @@ def test_another_address_needs_the_public_flag(tmp_path):
     assert parse_address("0.0.0.0:0", public=True) == ("0.0.0.0", 0)
     assert "reachable from the network" in public_warning("0.0.0.0")
     assert parse_address("8000") == ("127.0.0.1", 8000) and public_warning("127.0.0.1") is None
+
+
+def test_gaitcast_view_follows_a_session_another_process_writes(live):
+    from view_fixtures import read_until
+
+    p = gaitcast("view", str(live.log), "--port", "127.0.0.1:0")
+    try:
+        url = read_until(p, r"view: open (http://\S+)").group(1)
+        got = []
+        s = open_stream(url)
+        read_events(s, time.monotonic() + 2.0, on_event=got.append)
+        s.close()
+        assert len(got) >= 10 and got[-1]["rows"] > got[0]["rows"] > 0
+        # the same rows as the session's own view, which follows the same files
+        st, _, body = _get(live.url, "/snapshot")
+        theirs = json.loads(body)
+        assert abs(theirs["counts"]["sent"] - got[-1]["counts"]["sent"]) <= 4
+    finally:
+        p.terminate()
+        p.communicate(timeout=30)
+    assert p.returncode == 0

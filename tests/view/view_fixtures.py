@@ -53,7 +53,7 @@ class LiveSession:
 
     def __init__(self, tmp: Path, seconds: float | None = 12.0, view: str = "127.0.0.1:0", extra=()):
         need_runtime()
-        from gaitcast.online.simulator import SimOptions, SimulatorProcess
+        from gaitcast.apps.simulator import SimOptions, SimulatorProcess
 
         repeats = int((seconds or self.MAX_S) / 3.0) + 2
         data = save_recording(bundle_recording(repeats=repeats), tmp / "data")

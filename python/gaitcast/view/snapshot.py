@@ -70,7 +70,7 @@ def build(follower, emg, mode: str, n_rows: int | None = None, t_us: float | Non
     horizon_ms = float(meta.get("horizon_ms", 50.0))
     speed = float(meta.get("speed", 1.0) or 1.0)
     out = {
-        "mode": mode, "session": str(follower.folder.name),
+        "mode": mode, "session": "/".join(follower.folder.resolve().parts[-2:]),
         "meta": {k: meta.get(k) for k in ("source", "sink", "bundle", "command", "recording", "channels")},
         "horizon_ms": horizon_ms, "period_ms": period_ms, "speed": speed,
         "rows": n, "started": t0 is not None,

@@ -194,6 +194,8 @@ function drawLatencyTable(s) {
       `<td>${fmt(q.p50, 2)}</td><td class="${cls(k, q.p99)}" data-value="${q.p99 ?? ""}">${fmt(q.p99, 2)}</td><td class="${cls(k, q.max)}">${fmt(q.max, 2)}</td></tr>`;
   }).join("");
   setv("lat-window", String(s.latency.window_s));
+  $("lat-note").textContent = (st.device && st.device.n === 0 && s.mode === "live") ?
+    "device (apply) times come from the device's log when the session ends; until then total ends at the device's receive time" : "";
 }
 
 function render(s) {
