@@ -35,4 +35,4 @@ def test_bench_online_view_compares_viewed_and_unviewed_sessions(tmp_path):
         v["total_p99_ms"] - (a["total_p99_ms"] + b["total_p99_ms"]) / 2)
     assert vc["within_noise"] == (abs(vc["viewed_minus_unviewed_total_p99_ms"]) <= vc["noise_total_p99_ms"])
     assert "view cost, same run" in p.stdout and "run-to-run noise" in p.stdout
-    assert (tmp_path / "out" / "viewed" / "session" / "emg.bin").stat().st_size > 0
+    assert (tmp_path / "out" / "1-viewed" / "session" / "emg.bin").stat().st_size > 0

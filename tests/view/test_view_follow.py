@@ -115,7 +115,7 @@ def test_emg_flags_flat_saturated_and_repaired():
     assert [f["saturated"] for f in flags] == [False, True, False]
     assert [f["repaired"] for f in flags] == [0, 0, 3]
     # the envelope: a 100 ms moving RMS of the signal without its bin means, about 0.1 here
-    env = np.array([e for e in v["env"][1] if e is not None])
+    env = np.array([q for q in v["env_q"][1] if q >= 0]) / 1000 * v["env_scale"][1]
     assert 0.07 < np.median(env) < 0.13
     # a second later every flag is down again
     for i in range(2000, 3200, 10):

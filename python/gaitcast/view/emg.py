@@ -15,6 +15,7 @@ import numpy as np
 
 BIN_S = 0.02
 SMOOTH_BINS = 5          # 100 ms moving RMS
+DISPLAY_EVERY = 2        # bins sent to the page: one in two (40 ms)
 FLAG_WINDOW_S = 1.0      # a flag stays up this long after the last bad sample
 
 
@@ -92,8 +93,8 @@ class EmgStore:
         """The last `span_s` seconds of envelopes up to bin n (all by default) and the flags at its end."""
         n = len(self) if n is None else n
         if n == 0:
-            return {"t_s": [], "env": [[] for _ in range(self.c)], "flags": [_no_flags() for _ in range(self.c)],
-                    "saturation_check": self.sat is not None}
+            return {"t_s": [], "env_scale": [1.0] * self.c, "env_q": [[] for _ in range(self.c)],
+                    "flags": [_no_flags() for _ in range(self.c)], "saturation_check": self.sat is not None}
         lo = bisect.bisect_left(self.t_us, t_now_us - span_s * 1e6, 0, n)
         lo_s = max(0, lo - SMOOTH_BINS + 1)
         fl = min(bisect.bisect_right(self.t_us, self.t_us[n - 1] - FLAG_WINDOW_S * 1e6, 0, n), n - 1)
@@ -120,8 +121,15 @@ class EmgStore:
                 "rms": _num(env[-1, j]) if env.shape[0] else None,
                 "max_abs": _num(maxabs[j]),
             })
-        return {"t_s": [round((v - t0_us) / 1e6, 3) for v in t[lo - lo_s:]],
-                "env": [[_num(v) for v in env[:, j]] for j in range(self.c)],
+        # Sent compactly (10 updates a second to every viewer): every second bin (40 ms, ending
+        # at the newest), each channel as integers 0..1000 of its own full scale, -1 for none.
+        t_shown = t[lo - lo_s:][::-1][::DISPLAY_EVERY][::-1]
+        env = env[::-1][::DISPLAY_EVERY][::-1]
+        scale = np.nanmax(env, axis=0) if env.shape[0] else np.zeros(self.c)
+        scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+        q = np.where(np.isfinite(env), np.round(env / scale * 1000.0), -1).astype(int)
+        return {"t_s": np.round((t_shown - t0_us) / 1e6, 3).tolist(),
+                "env_scale": [_num(v) for v in scale], "env_q": q.T.tolist(),
                 "flags": flags, "saturation_check": self.sat is not None}
 
 

@@ -1,10 +1,10 @@
 """`gaitcast bench online --view`: what the live view costs the session, measured in one run.
 
-Three sessions back to back, the same bundle, recording, link and duration: without a viewer,
-with the view and `VIEWERS` viewers (one of them stuck: it never reads), and without a viewer
-again. The two sessions without a viewer give the run-to-run noise; the view costs nothing
-measurable when the viewed session's total p99 differs from their mean by no more than they
-differ from each other.
+Sessions back to back, the same bundle, recording, link and duration, alternated: without a
+viewer, then `--view-rounds` times (default 1) with the view and `VIEWERS` viewers (one of them
+stuck: it never reads) and without a viewer again. The sessions without a viewer give the
+run-to-run noise; the view costs nothing measurable when the viewed sessions' mean total p99
+differs from the unviewed ones' mean by no more than the unviewed ones differ among themselves.
 
 The view runs as `gaitcast run --view` runs it (launch.py: its own process, nice 10, off the
 loop's CPU); the viewers are another process (a browser is one too), reading Server-Sent Events
@@ -20,7 +20,16 @@ from pathlib import Path
 from gaitcast.view.launch import start_view
 
 VIEWERS = 3
-ARMS = (("no viewer (1)", False), ("view + viewers", True), ("no viewer (2)", False))
+
+
+def arms(rounds: int = 1) -> list[tuple[str, bool]]:
+    """no viewer, then `rounds` x (view + viewers, no viewer): alternated, so a drift of the
+    machine's load shows in the noise rather than as the view's cost."""
+    out = [("no viewer (1)", False)]
+    for r in range(rounds):
+        out += [(f"view + viewers ({r + 1})" if rounds > 1 else "view + viewers", True),
+                (f"no viewer ({r + 2})", False)]
+    return out
 
 
 class Viewers:
@@ -52,13 +61,16 @@ def arm_summary(name: str, viewed: bool, s: dict, viewers: list[dict] | None) ->
 
 
 def verdict(arms: list[dict]) -> dict:
-    a, v, b = arms
-    noise = abs(a["total_p99_ms"] - b["total_p99_ms"])
-    base = (a["total_p99_ms"] + b["total_p99_ms"]) / 2
-    diff = v["total_p99_ms"] - base
+    """Noise: the spread (max - min) of the unviewed sessions' total p99; the view's cost: the mean
+    viewed total p99 minus the mean unviewed one."""
+    un = [a["total_p99_ms"] for a in arms if not a["viewers"]]
+    vi = [a["total_p99_ms"] for a in arms if a["viewers"]]
+    noise = max(un) - min(un)
+    diff = sum(vi) / len(vi) - sum(un) / len(un)
     return {"noise_total_p99_ms": noise, "viewed_minus_unviewed_total_p99_ms": diff,
             "within_noise": bool(abs(diff) <= noise),
-            "missed_unviewed": [a["missed_deadlines"], b["missed_deadlines"]], "missed_viewed": v["missed_deadlines"]}
+            "missed_unviewed": [a["missed_deadlines"] for a in arms if not a["viewers"]],
+            "missed_viewed": [a["missed_deadlines"] for a in arms if a["viewers"]]}
 
 
 def report(arms: list[dict], ver: dict, print_fn=print) -> None:
@@ -73,7 +85,7 @@ def report(arms: list[dict], ver: dict, print_fn=print) -> None:
         print_fn(f"  {r['arm']:15s} total p50 {r['total_p50_ms']:.3f} ms, p99 {r['total_p99_ms']:.3f} ms, "
                  f"max {r['total_max_ms']:.3f} ms; missed deadlines {r['missed_deadlines']} of "
                  f"{r['targets_sent']} sent{extra}")
-    print_fn(f"  run-to-run noise (the two sessions without a viewer): total p99 differs by "
+    print_fn(f"  run-to-run noise (the sessions without a viewer): their total p99 spans "
              f"{ver['noise_total_p99_ms']:.3f} ms")
-    print_fn(f"  with the view: total p99 {ver['viewed_minus_unviewed_total_p99_ms']:+.3f} ms against their mean: "
+    print_fn(f"  with the view: mean total p99 {ver['viewed_minus_unviewed_total_p99_ms']:+.3f} ms against theirs: "
              + ("within the noise" if ver["within_noise"] else "BEYOND the noise"))

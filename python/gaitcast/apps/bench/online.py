@@ -39,6 +39,8 @@ def register(sub) -> None:
     p.add_argument("--view", action="store_true",
                    help="also measure what the live view costs: sessions without a viewer, with the view and "
                         "3 viewers (one stuck), and without again; reports total p99 and misses of each")
+    p.add_argument("--view-rounds", type=int, default=1, metavar="R",
+                   help="with --view: R pairs of (viewed, unviewed) sessions after the first (default 1)")
     p.add_argument("--out", help="keep the session log, device logs and report.md here (default: a temporary folder)")
     add_json_arg(p)
     p.set_defaults(func=run)
@@ -51,6 +53,8 @@ def _check(args):
         raise ConfigError(f"--link {args.link!r}: use uart or can")
     if not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError(f"--duration {args.duration}: give a positive number of seconds, e.g. --duration 60")
+    if args.view_rounds < 1:
+        raise ConfigError(f"--view-rounds {args.view_rounds}: give at least 1")
     if args.ref_hops < 10:
         raise ConfigError(f"--ref-hops {args.ref_hops}: give at least 10 hops")
     b = Path(args.bundle)
@@ -160,11 +164,12 @@ def _session(rt, rec, args, folder: Path, viewed: bool = False) -> tuple[dict, d
 
 def _view_arms(rt, rec, args, folder: Path, first: dict) -> list[dict]:
     """The no-viewer session just run, then one with the view and viewers, then one without."""
-    from gaitcast.apps.bench._view_cost import ARMS, arm_summary  # deferred: the view, only with --view
+    from gaitcast.apps.bench._view_cost import arm_summary, arms as plan  # deferred: the view, only with --view
 
-    arms = [arm_summary(ARMS[0][0], False, first, None)]
-    for name, viewed in ARMS[1:]:
-        sub = folder / ("viewed" if viewed else "unviewed-2")
+    todo = plan(args.view_rounds)
+    arms = [arm_summary(todo[0][0], False, first, None)]
+    for k, (name, viewed) in enumerate(todo[1:], start=1):
+        sub = folder / f"{k}-{'viewed' if viewed else 'unviewed'}"
         for old in ("session", "device"):
             if (sub / old).is_dir():
                 shutil.rmtree(sub / old)

@@ -151,7 +151,7 @@ function emgRows(e) {
   e.channels.forEach((name, j) => {
     const row = document.createElement("div");
     row.className = "emg-row"; row.id = "emg-" + j;
-    row.innerHTML = `<span class="ch">${name}</span><canvas height="44"></canvas><span class="rms"></span><span class="flags"></span>`;
+    row.innerHTML = `<span class="ch">${escapeHtml(name)}</span><canvas height="44"></canvas><span class="rms"></span><span class="flags"></span>`;
     box.appendChild(row);
   });
 }
@@ -169,7 +169,7 @@ function drawEmg(s) {
     const row = $("emg-" + j), f = e.flags[j];
     plot(row.querySelector("canvas"), { x0, x1, zero: true, minSpan: 1e-9, now, compact: true,
       noX: j < e.channels.length - 1, scaleLabel: (top) => `${+top.toPrecision(2)} ${unit}`,
-      series: [{ x: e.t_s, y: e.env[j].map((v) => (v === null ? null : v * k)),
+      series: [{ x: e.t_s, y: e.env_q[j].map((v) => (v < 0 ? null : v / 1000 * e.env_scale[j] * k)),
                  colour: f.flat || f.saturated ? C.red : C.blue, width: 1.3 }] });
     row.querySelector(".rms").textContent = f.rms === null ? "-" : `${(f.rms * k).toPrecision(3)} ${unit}`;
     const fl = [];
@@ -242,7 +242,7 @@ function render(s) {
   setv("events-total", String(s.events_total));
   $("events").innerHTML = s.events.map((e) => {
     const bad = /fault|lost|silent|failed|refused|link_errors|safe_state/.test(e.kind), warn = /hold|stall|backoff/.test(e.kind);
-    return `<li class="${bad ? "bad" : warn ? "warn" : ""}"><b>${fmt(e.t_s, 2)} s</b><span class="k">${e.kind}</span>${escapeHtml(e.detail)}</li>`;
+    return `<li class="${bad ? "bad" : warn ? "warn" : ""}"><b>${fmt(e.t_s, 2)} s</b><span class="k">${escapeHtml(e.kind)}</span>${escapeHtml(e.detail)}</li>`;
   }).join("");
   drawAngle(s); drawPhase(s); drawLatency(s); drawEmg(s);
 }
