@@ -17,7 +17,7 @@ from gaitcast.view.server import UPDATE_S
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    s = LiveSession(tmp_path_factory.mktemp("live"), seconds=16.0)
+    s = LiveSession(tmp_path_factory.mktemp("live"), seconds=None)   # runs until the module is done
     s.wait_rows(10)
     yield s
     s.close()
@@ -156,15 +156,22 @@ def test_gaitcast_view_follows_a_session_another_process_writes(live):
     p = gaitcast("view", str(live.log), "--port", "127.0.0.1:0")
     try:
         url = read_until(p, r"view: open (http://\S+)").group(1)
-        got = []
+        got, enough = [], threading.Event()
+
+        def on(e):
+            got.append(e)
+            if len(got) >= 10:
+                enough.set()
+
         s = open_stream(url)
-        read_events(s, time.monotonic() + 2.0, on_event=got.append)
+        read_events(s, time.monotonic() + 30.0, on_event=on, stop=enough)   # its first read is the whole log
         s.close()
         assert len(got) >= 10 and got[-1]["rows"] > got[0]["rows"] > 0
-        # the same rows as the session's own view, which follows the same files
-        st, _, body = _get(live.url, "/snapshot")
-        theirs = json.loads(body)
-        assert abs(theirs["counts"]["sent"] - got[-1]["counts"]["sent"]) <= 4
+        # what it shows is the session log's: the targets sent among the rows it has read
+        from view_fixtures import csv_table
+
+        last = got[-1]
+        assert last["counts"]["sent"] == sum(r["action"] == "sent" for r in csv_table(live.log)[:last["rows"]])
     finally:
         p.terminate()
         p.communicate(timeout=30)

@@ -42,8 +42,5 @@ def _replay(args) -> int:
     srv = ViewServer(state, sock)
     print(f"view: replay of {args.session} ({state.info()['duration_s']:.1f} s): open {url_of(sock)} "
           "in a browser (Ctrl-C to stop)", flush=True)
-    try:
-        srv.run()
-    except KeyboardInterrupt:
-        pass
+    srv.serve_until_stopped()
     return 0

@@ -28,8 +28,5 @@ def run(args) -> int:
         print(public_warning(host), flush=True)
     srv = ViewServer(LiveState(args.session), sock)
     print(f"view: open {url_of(sock)} in a browser (following {args.session}; Ctrl-C to stop)", flush=True)
-    try:
-        srv.run()
-    except KeyboardInterrupt:
-        pass
+    srv.serve_until_stopped()
     return 0

@@ -82,10 +82,6 @@ def serve_child(fd: int, folder) -> int:
         pass
     sock = socket.socket(fileno=fd)
     srv = ViewServer(LiveState(folder), sock)
-    def _term(*_):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _term)
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C is the session's; it stops the view after
     parent = os.getppid()
 
@@ -99,8 +95,5 @@ def serve_child(fd: int, folder) -> int:
     os.write(1, b"ready " + url_of(sock).encode() + b"\n")
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
-    try:
-        srv.run()
-    except KeyboardInterrupt:
-        pass
+    srv.serve_until_stopped()
     return 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 import bisect
 import json
 import math
+import signal
 import socket
 import threading
 import time
@@ -286,3 +287,15 @@ class ViewServer(ThreadingHTTPServer):
     def stop(self) -> None:
         self.stopping.set()
         self.shutdown()
+
+    def serve_until_stopped(self) -> None:
+        """Serve until Ctrl-C or SIGTERM (both end it cleanly, exit status 0)."""
+        def _term(*_):
+            raise KeyboardInterrupt
+
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _term)
+        try:
+            self.run()
+        except KeyboardInterrupt:
+            pass
