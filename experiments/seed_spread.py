@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitcast.evaluation.metrics import paired_test
+from gaitcast.metrics import paired_test
 from gaitcast.evaluation.store import Store
 
 

@@ -3,6 +3,8 @@
 Read from the source with `ast`, so it holds for every module whether or not a test imports it:
 - a module imports only from its own package or from packages of a lower layer;
 - the runtime layers never import torch, gaitcast.training, gaitcast.apps or the simulator;
+- the layers above training (apps, cli) import it only inside functions, so `gaitcast --help` and
+  every torch-free command run without the train extra;
 - there is no import cycle between modules (module-level imports);
 - an import inside a function defers an optional dependency and says which in a comment
   (`# deferred: ...`).
@@ -20,7 +22,7 @@ SRC = Path(__file__).resolve().parents[1] / "python"
 # Layer of each part of the package; a module may import its own part and lower layers only.
 LAYERS: dict[str, int] = {
     "gaitcast": 0, "gaitcast.errors": 0, "gaitcast.limits": 0, "gaitcast.clock": 0, "gaitcast._core": 0,
-    "gaitcast.ort": 1, "gaitcast.dsp": 1,
+    "gaitcast.ort": 1, "gaitcast.dsp": 1, "gaitcast.metrics": 1,
     "gaitcast.runtime": 2, "gaitcast.data": 2,
     "gaitcast.bundle": 3, "gaitcast.predict": 3, "gaitcast.link": 3,
     "gaitcast.online": 4, "gaitcast.evaluation": 4, "gaitcast.view": 4,
@@ -118,6 +120,11 @@ def violations() -> list[str]:
             if src_part == "gaitcast_sim" and root == "gaitcast" and not any(
                     target == a or target.startswith(a + ".") for a in SIM_MAY_IMPORT):
                 bad.append(f"{where}: the simulator imports {target} (it may use only {', '.join(SIM_MAY_IMPORT)})")
+                continue
+            if top and layer > LAYERS["gaitcast.training"] and (
+                    root in ("torch", "captum") or target == "gaitcast.training" or target.startswith("gaitcast.training.")):
+                bad.append(f"{where}: {mod} imports {target} at module level; torch is the optional train extra, "
+                           "so import it inside the function that needs it ('# deferred: torch (train extra)')")
                 continue
             if root in ("gaitcast", "gaitcast_sim"):
                 tp = part_of(target)

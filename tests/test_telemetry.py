@@ -42,3 +42,15 @@ def test_the_cpp_loader_runs_the_tiny_model_like_python_onnxruntime():
     import onnxruntime as ort
     ref = ort.InferenceSession("tests/models/tiny.onnx", providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
     np.testing.assert_allclose(s.run([x])[0], ref, atol=1e-6)
+
+
+def test_one_ort_locator_names_a_bad_override(monkeypatch, tmp_path):
+    import pytest
+
+    from gaitcast.errors import ConfigError
+    from gaitcast.ort import library_path
+    monkeypatch.setenv("GAITCAST_ORT_LIBRARY", str(tmp_path / "missing.so"))
+    with pytest.raises(ConfigError, match="GAITCAST_ORT_LIBRARY=.*is not a file"):
+        library_path()
+    monkeypatch.delenv("GAITCAST_ORT_LIBRARY")
+    assert "libonnxruntime.so" in library_path()

@@ -339,7 +339,12 @@ void bind_runtime(py::module_& m) {
       .def_property_readonly("running", [](const PyLoop& l) { return l.loop->running(); })
       .def_property_readonly("dropped", [](const PyLoop& l) { return l.queue->dropped(); })
       .def("stats", [](const PyLoop& l) {
-        py::dict d = loop_stats_dict(l.loop->stats());
+        LoopStats st;
+        {
+          py::gil_scoped_release release;  // never wait for the loop's lock while holding the GIL
+          st = l.loop->stats();
+        }
+        py::dict d = loop_stats_dict(st);
         d["gil_wait"] = hist_dict(*l.gil_wait);
         return d;
       });

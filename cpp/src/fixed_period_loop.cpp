@@ -102,6 +102,7 @@ FixedPeriodLoop::FixedPeriodLoop(Runtime& runtime, SampleQueue& queue, Sink sink
                                 " channels, the runtime's bundle " + std::to_string(runtime.channels()));
   if (cfg.period.count() <= 0) throw std::invalid_argument("FixedPeriodLoop: period must be > 0");
   preds_.reserve(runtime.max_predictions(queue.capacity()));
+  sink_ns_.resize(preds_.capacity());
 }
 
 FixedPeriodLoop::~FixedPeriodLoop() { stop(); }
@@ -164,12 +165,18 @@ void FixedPeriodLoop::cycle_once() {
   meta.first_counter = &first;
   rt_.process(block_.data(), n, preds_, n ? meta : BlockMeta{});
   if (n) consumed_ = first + n;
-  std::lock_guard<std::mutex> lock(stats_mu_);
-  for (const Prediction& p : preds_) {
+  // The sink runs without stats_mu_: a sink may take other locks (Python's GIL), and stats() is
+  // called under them, so holding stats_mu_ here would order the two locks both ways.
+  const std::size_t np = std::min(preds_.size(), sink_ns_.size());
+  for (std::size_t i = 0; i < preds_.size(); ++i) {
     const std::int64_t t0 = mono_ns();
-    if (sink_) sink_(p);
-    stats_.output.record(mono_ns() - t0);
-    stats_.stages.record(p.times);
+    if (sink_) sink_(preds_[i]);
+    if (i < np) sink_ns_[i] = mono_ns() - t0;
+  }
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  for (std::size_t i = 0; i < np; ++i) {
+    stats_.output.record(sink_ns_[i]);
+    stats_.stages.record(preds_[i].times);
   }
   stats_.predictions += preds_.size();
   stats_.samples += n;

@@ -62,7 +62,7 @@ def design_chain(fs: float, band: tuple[float, float] = (20.0, 500.0), order: in
     `notes` (and as a warning): at 1000 Hz, 20–500 Hz becomes 20–450 Hz. `harmonics` adds notches at
     2·f, 3·f, … below Nyquist. `notch_hz=None` disables the notch (60 for 60 Hz mains).
     """
-    from scipy import signal
+    from scipy import signal  # deferred: scipy (filter design only; a board runs stored coefficients)
 
     if fs <= 0 or not np.isfinite(fs):
         raise ConfigError(f"sampling rate must be a positive number of Hz, got {fs}")

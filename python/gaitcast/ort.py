@@ -11,22 +11,33 @@ import importlib.util
 import os
 
 import gaitcast  # noqa: F401  (sets ORT_DISABLE_TELEMETRY before any library loads)
+from gaitcast import _core
+from gaitcast.errors import ConfigError
+
+SYSTEM_LIBRARY = "libonnxruntime.so.1"
 
 
 def library_path() -> str:
+    """The libonnxruntime to load, in the order above (the one locator: the runtime, the benchmarks
+    and the tests all ask here)."""
     env = os.environ.get("GAITCAST_ORT_LIBRARY")
     if env:
+        if not os.path.isfile(env):
+            raise ConfigError(f"GAITCAST_ORT_LIBRARY={env} is not a file; point it at a libonnxruntime.so "
+                              "or unset it to use the onnxruntime wheel's library")
         return env
     spec = importlib.util.find_spec("onnxruntime")
     if spec and spec.origin:
-        found = sorted(glob.glob(os.path.join(os.path.dirname(spec.origin), "capi", "libonnxruntime.so*")))
+        capi = os.path.join(os.path.dirname(spec.origin), "capi")
+        found = sorted(glob.glob(os.path.join(capi, "libonnxruntime.so*")))
         if found:
             return found[-1]
-    return "libonnxruntime.so.1"
+        raise ConfigError(f"no libonnxruntime.so* in {capi}; reinstall onnxruntime "
+                          "(pip install --force-reinstall onnxruntime) or set GAITCAST_ORT_LIBRARY")
+    # No wheel: a board's own build or the system's, through the dynamic loader (rpath, ldconfig).
+    return SYSTEM_LIBRARY
 
 
 def load_library():
     """The process's ONNX Runtime library for the C++ core (loaded once)."""
-    from gaitcast import _core
-
     return _core.ort.Library.load(library_path())

@@ -11,13 +11,17 @@ from __future__ import annotations
 import numpy as np
 
 from gaitcast.errors import DataError
+from gaitcast import dsp
+from gaitcast.data.masks import activation_filter, mask_slice
+from gaitcast.runtime import FLAGS, Runtime
+from pathlib import Path
+import csv
+import json
 
 FIELDS = ("sample_index", "angle_deg", "pattern", "mu", "sigma", "phase_start", "phase_end", "flags")
 
 
 def _flags():
-    from gaitcast.runtime import FLAGS
-
     return FLAGS
 
 
@@ -92,9 +96,6 @@ def offline_predict(manifest: dict, raw: np.ndarray, run_timing, run_model, batc
     run_timing(windows (B, C, L) float32) -> (B, 2) phases; run_model(inputs (B, C, L)) -> dict with
     'pattern' (B,) and 'amplitude' (B, 2), or 'angle' (B,). Returns a dict of arrays (FIELDS + raw_angle_deg).
     """
-    from gaitcast import dsp
-    from gaitcast.data.masks import activation_filter, mask_slice
-
     raw = np.ascontiguousarray(raw, np.float32)
     C = len(manifest["channels"])
     if raw.ndim != 2 or raw.shape[1] != C:
@@ -151,12 +152,9 @@ def offline_predict(manifest: dict, raw: np.ndarray, run_timing, run_model, batc
 
 def onnx_functions(bundle):
     """run_timing / run_model over the bundle's ONNX files with onnxruntime (Python), one thread."""
-    import gaitcast  # noqa: F401  (telemetry off before onnxruntime loads)
-    import onnxruntime as ort
-    from pathlib import Path
+    import onnxruntime as ort  # deferred: onnxruntime's Python API (checks only; the runtime loads the library itself)
 
     bundle = Path(bundle)
-    import json
 
     man = json.loads((bundle / "manifest.json").read_text())
     so = ort.SessionOptions()
@@ -183,8 +181,6 @@ def onnx_functions(bundle):
 def runtime_predict(bundle, raw: np.ndarray, block_sizes=None, seed: int = 0) -> dict:
     """The C++ engine over a whole recording, fed in blocks (`block_sizes`: an int, 'random' for
     random sizes 1..4 strides, or None for one stride)."""
-    from gaitcast.runtime import Runtime
-
     rt = Runtime(bundle)
     raw = np.ascontiguousarray(raw, np.float32)
     n = len(raw)
@@ -216,9 +212,6 @@ def recording_for_bundle(rec, manifest: dict) -> np.ndarray:
 
 
 def write_csv(path, res: dict) -> None:
-    import csv
-    from pathlib import Path
-
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
         w = csv.writer(f)

@@ -10,7 +10,6 @@ names another; the C++ core loads it by path (telemetry off, set before it loads
 """
 from __future__ import annotations
 
-import glob
 import os
 from pathlib import Path
 
@@ -18,7 +17,9 @@ import numpy as np
 
 import gaitcast  # noqa: F401  (sets ORT_DISABLE_TELEMETRY before any ONNX Runtime loads)
 from gaitcast import _core
+from gaitcast.ort import library_path
 from gaitcast.errors import BundleError, ConfigError, DataError
+import json
 
 _rt = _core.runtime
 
@@ -26,27 +27,6 @@ FLAGS: dict[str, int] = dict(_rt.FLAGS)
 PREDICTION_DTYPE = np.dtype(_rt.prediction_dtype)
 PREDICTION_FIELDS = PREDICTION_DTYPE.names
 SCHEMA_VERSION: int = int(_rt.SCHEMA_VERSION)
-
-
-def find_ort_library() -> str:
-    """The libonnxruntime to load: $GAITCAST_ORT_LIBRARY, else the onnxruntime wheel's own copy."""
-    env = os.environ.get("GAITCAST_ORT_LIBRARY")
-    if env:
-        if not Path(env).is_file():
-            raise ConfigError(f"GAITCAST_ORT_LIBRARY={env} is not a file; point it at a libonnxruntime.so "
-                              f"or unset it to use the onnxruntime wheel's library")
-        return env
-    import importlib.util
-
-    spec = importlib.util.find_spec("onnxruntime")
-    if spec is None or not spec.origin:
-        raise ConfigError("ONNX Runtime not found: pip install onnxruntime, or set GAITCAST_ORT_LIBRARY "
-                          "to a libonnxruntime.so")
-    capi = Path(spec.origin).parent / "capi"
-    libs = sorted(glob.glob(str(capi / "libonnxruntime.so*")))
-    if not libs:
-        raise ConfigError(f"no libonnxruntime.so* in {capi}; reinstall onnxruntime or set GAITCAST_ORT_LIBRARY")
-    return libs[-1]
 
 
 def flag_names(value: int) -> list[str]:
@@ -61,15 +41,13 @@ class Runtime:
     One Runtime serves one stream from one thread at a time: while a Loop drives it, feed samples
     through `Loop.push` and read `Loop.stats()`, not `process()`.
     """
-
     def __init__(self, bundle: str | os.PathLike, library: str | None = None):
         bundle = Path(bundle)
         if not bundle.is_dir():
             raise BundleError(f"bundle {bundle}: not a folder (write one with `gaitcast export`)")
         self.bundle = bundle
-        self.library = library or find_ort_library()
+        self.library = library or library_path()
         self._impl = _rt.Runtime(str(bundle), self.library)
-        import json
 
         self.manifest = json.loads((bundle / "manifest.json").read_text())
 
@@ -136,7 +114,6 @@ class Loop:
     after start, then a period plus `watchdog_margin_s` after the block that completed the previous
     boundary) is a watchdog that runs the cycle without it (`late_data`).
     `cpu` pins the loop's thread to one CPU."""
-
     def __init__(self, runtime: Runtime, sink=None, period_s: float = 0.05, queue_s: float = 2.0,
                  realtime_priority: int = 80, lock_memory: bool = False, wake_on_data: bool = False,
                  cpu: int = -1, watchdog_margin_s: float = 0.005):

@@ -5,10 +5,14 @@ from __future__ import annotations
 import time
 
 from gaitcast_sim import _firmware
-from gaitcast_sim.clock import now_us
+from gaitcast.clock import wire_us
 from gaitcast_sim.faults import Faults
 from gaitcast_sim.logs import TargetLog, percentiles
 from gaitcast_sim.runner import Runner
+from dataclasses import asdict
+from gaitcast.link import mit
+from gaitcast_sim.pty_link import PtyLink
+from gaitcast_sim.slcan import SlcanAdapter
 
 INTERFACES = ("slcan", "virtual", "socketcan")
 
@@ -32,9 +36,7 @@ class CanSimulator(Runner):
                  duration_s: float | None = None, status_line: bool = False,
                  start_angle_deg: float = 10.0, knee: dict | None = None, motor_range=None) -> None:
         super().__init__(faults, duration_s, status_line)
-        from dataclasses import asdict
 
-        from gaitcast.link import mit
 
         if interface not in INTERFACES:
             raise ValueError(f"CAN interface {interface!r}: choose one of {', '.join(INTERFACES)}")
@@ -44,7 +46,7 @@ class CanSimulator(Runner):
         self.range = rng
         self.actuator = _firmware.MitActuator(profile, asdict(rng), motor_id,
                                               int(motor_timeout_ms * 1000), gear_ratio, offset_rad,
-                                              legacy_long, now_us(), start_angle_deg, knee or {})
+                                              legacy_long, wire_us(), start_angle_deg, knee or {})
         self.interface, self.profile = interface, profile
         self.frame_time = frame_time
         self.bitrate = 1_000_000
@@ -57,13 +59,11 @@ class CanSimulator(Runner):
         self._adapter = None
         self.pty = None
         if interface == "slcan":
-            from gaitcast_sim.pty_link import PtyLink
-            from gaitcast_sim.slcan import SlcanAdapter
             self.pty = PtyLink(pty_link)
             self._adapter = SlcanAdapter(self.pty, self._on_frame)
             self.path = self.pty.path
         else:
-            import can
+            import can  # deferred: python-can (CAN links only)
             try:
                 self._bus = can.Bus(interface=interface, channel=channel,
                                     receive_own_messages=False)
@@ -72,7 +72,7 @@ class CanSimulator(Runner):
             self.path = f"{interface}:{channel}"
         self._log = None
         if candump_log:
-            import can
+            import can  # deferred: python-can (CAN links only)
             self._log = can.CanutilsLogWriter(candump_log, channel="can0")
 
     # -- link
@@ -89,7 +89,7 @@ class CanSimulator(Runner):
             return
         msg = self._bus.recv(timeout=timeout_s)
         if msg is not None and not msg.is_error_frame and not msg.is_remote_frame:
-            self._on_frame(msg.arbitration_id, msg.is_extended_id, bytes(msg.data), now_us())
+            self._on_frame(msg.arbitration_id, msg.is_extended_id, bytes(msg.data), wire_us())
 
     def on_readable(self, t_us: int) -> None:
         data = self.pty.read()
@@ -112,7 +112,7 @@ class CanSimulator(Runner):
                 self.schedule(due, self._deliver_due, arb, data)
 
     def _deliver_due(self, arb: int, data: bytes) -> None:
-        self._deliver(arb, data, now_us())
+        self._deliver(arb, data, wire_us())
 
     def _deliver(self, arb: int, data: bytes, t_us: int) -> None:
         self.actuator.advance(t_us)
@@ -141,12 +141,12 @@ class CanSimulator(Runner):
         if self._adapter is not None:
             self._adapter.send(arb, ext, data)
         else:
-            import can
+            import can  # deferred: python-can (CAN links only)
             self._bus.send(can.Message(arbitration_id=arb, is_extended_id=ext, data=data))
 
     def _log_msg(self, arb: int, ext: bool, data: bytes, rx: bool) -> None:
         if self._log is not None:
-            import can
+            import can  # deferred: python-can (CAN links only)
             self._log.on_message_received(can.Message(
                 timestamp=time.time(), arbitration_id=arb, is_extended_id=ext, data=data,
                 is_rx=rx, channel="can0"))

@@ -13,6 +13,8 @@ import json
 import os
 import signal
 import sys
+from gaitcast_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise
+from gaitcast_sim.simulator import Simulator
 
 
 def _faults_args(p: argparse.ArgumentParser) -> None:
@@ -113,8 +115,6 @@ def format_summary(s: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from gaitcast_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise
-    from gaitcast_sim.simulator import Simulator
 
     try:
         faults = Faults(drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate,

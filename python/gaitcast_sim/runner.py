@@ -15,7 +15,7 @@ import sys
 import threading
 import time
 
-from gaitcast_sim.clock import now_us
+from gaitcast.clock import wire_us
 from gaitcast_sim.faults import Faults
 
 
@@ -62,7 +62,7 @@ class Runner:
             except BlockingIOError:
                 pass
         if fd is not None and fd in r:
-            self.on_readable(now_us())
+            self.on_readable(wire_us())
 
     def schedule(self, due_us: int, fn, *args) -> None:
         heapq.heappush(self._heap, (due_us, next(self._counter), fn, args))
@@ -78,7 +78,7 @@ class Runner:
                 if self.duration_s is not None and t_s >= self.duration_s:
                     break
                 self._time_faults(t_s)
-                now = now_us()
+                now = wire_us()
                 wait_us = (self.next_tick_us() - now) & 0xFFFFFFFF
                 if wait_us > 1 << 31:
                     wait_us = 0
@@ -86,7 +86,7 @@ class Runner:
                     wait_us = min(wait_us, max(0, self._heap[0][0] - self.unwrapped_now()))
                 self.wait(min(wait_us, 50000) / 1e6)
                 self._run_due()
-                self.tick(now_us())
+                self.tick(wire_us())
                 if self.status_line and time.monotonic() - last_status > 1.0:
                     last_status = time.monotonic()
                     sys.stderr.write("\r" + self.status_text() + "  ")

@@ -4,11 +4,12 @@ from __future__ import annotations
 import time
 
 from gaitcast_sim import _firmware
-from gaitcast_sim.clock import now_us
+from gaitcast.clock import wire_us
 from gaitcast_sim.faults import Faults
 from gaitcast_sim.logs import FrameLog, TargetLog, percentiles
 from gaitcast_sim.pty_link import PtyLink
 from gaitcast_sim.runner import Runner
+from gaitcast.link.protocol import FrameDecoder
 
 TELEMETRY, NACK = 0x90, 0xEE
 
@@ -33,12 +34,12 @@ class UartSimulator(Runner):
         super().__init__(faults, duration_s, status_line)
         if baud <= 0:
             raise ValueError(f"baud rate {baud} must be positive, e.g. 921600")
-        self.device = _firmware.UartDevice(now_us(), start_angle_deg, knee or {})
+        self.device = _firmware.UartDevice(wire_us(), start_angle_deg, knee or {})
         self.baud = baud
         self.byte_us = 10e6 / baud if wire_time else 0.0  # 8N1: 10 bits a byte
         self._serial = None
         if port:
-            import serial  # an existing port: the simulator is the device end of a real cable
+            import serial  # an existing port: the simulator is the device end of a real cable  # deferred: pyserial (UART links only)
             self._serial = serial.Serial(port, baud, timeout=0)
             self.pty = None
             self.path = port
@@ -55,7 +56,6 @@ class UartSimulator(Runner):
         self.nack_reasons: dict[int, int] = {}
         self._log_decoder = None
         if self.frame_log:
-            from gaitcast.link.protocol import FrameDecoder
             self._log_decoder = FrameDecoder()
 
     # -- link
@@ -93,7 +93,7 @@ class UartSimulator(Runner):
                 self.schedule(due, self._deliver_at_due, chunk)
 
     def _deliver_at_due(self, chunk: bytes) -> None:
-        self._deliver(chunk, now_us())
+        self._deliver(chunk, wire_us())
 
     def _deliver(self, chunk: bytes, t_us: int) -> None:
         self._advance(t_us)  # ticks due before these bytes run first

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gaitcast.errors import DataError
-from gaitcast.evaluation import metrics
+from gaitcast import metrics
 
 Y = [0.0, 2.0, 4.0, 6.0]
 P = [1.0, 2.0, 3.0, 8.0]  # errors 1, 0, -1, 2
@@ -71,3 +71,21 @@ def test_constant_labels_make_nrmse_and_r2_undefined():
         metrics.nrmse([3.0, 3.0], [1.0, 2.0])
     with pytest.raises(DataError, match="constant"):
         metrics.r2([3.0, 3.0], [1.0, 2.0])
+
+
+def test_one_metrics_module_session_accuracy_drops_what_scores_refuses():
+    """One module, two documented policies: a session's unsent targets (NaN) are dropped and
+    counted by `accuracy`; `scores` (the evaluation's) refuses them."""
+    import math
+
+    import pytest
+
+    from gaitcast.errors import DataError
+    y = np.array([0.0, 10.0, 20.0, 30.0])
+    p = np.array([1.0, np.nan, 19.0, 31.0])
+    a = metrics.accuracy(p, y)
+    assert a["n"] == 3 and a["dropped"] == 1
+    assert math.isclose(a["rmse"], metrics.scores(y[[0, 2, 3]], p[[0, 2, 3]])["rmse"])
+    with pytest.raises(DataError, match="non-finite"):
+        metrics.scores(y, p)
+    assert math.isnan(metrics.accuracy([1.0], [2.0])["rmse"])

@@ -1,5 +1,5 @@
 """Merging the simulator's per-target log (device receive/apply times) into session rows."""
-from gaitcast.online.clock import WRAP
+from gaitcast.clock import WRAP
 from gaitcast.online.device_log import merge_device_log, read_target_log
 
 

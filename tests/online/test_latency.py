@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from gaitcast.online.clock import WRAP, unwrap32
+from gaitcast.clock import WRAP, unwrap32
 from gaitcast.online.latency import Summary, latency_summary, missed_deadlines, send_jitter_ms, stage_ms
 
 

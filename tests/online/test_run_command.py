@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from session_fixtures import BUNDLE, bundle_recording, need_runtime, save_recording
-from gaitcast.online.clock import WRAP, now_us
+from gaitcast.clock import WRAP, host_us
 from gaitcast.online.session_log import load_session
 
 
@@ -47,7 +47,7 @@ def test_sigterm_then_restart(tmp_path):
         assert link.get_status().state == 0
         link.close()
 
-        t_restart = now_us()
+        t_restart = host_us()
         p = _gaitcast("run", *common, "--log", str(tmp_path / "s2"), "--duration", "1.5")
         out, err = p.communicate(timeout=60)
         assert p.returncode == 0, err

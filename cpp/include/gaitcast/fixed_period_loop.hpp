@@ -121,6 +121,7 @@ class FixedPeriodLoop {
   LoopConfig cfg_;
   std::vector<float> block_;
   std::vector<Prediction> preds_;
+  std::vector<std::int64_t> sink_ns_;  // per-prediction sink time, recorded after the sink returns
   std::uint64_t consumed_ = 0;  // queue arrival index after the last sample popped
   std::atomic<bool> stop_{false}, running_{false};
   std::thread thread_;

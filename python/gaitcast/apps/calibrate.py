@@ -24,6 +24,9 @@ import numpy as np
 
 from gaitcast.errors import ConfigError, DataError
 from gaitcast.online.sources.base import check_against_bundle
+from gaitcast import dsp
+from gaitcast.data.recording import Recording
+from gaitcast.dsp import ChainDesign
 
 CALIB_SUBJECT = "CALIB"
 
@@ -70,7 +73,6 @@ def labels_from_source(source, first: int, n: int):
 
 
 def _stats(raw: np.ndarray, design) -> tuple[np.ndarray, np.ndarray]:
-    from gaitcast import dsp
 
     return dsp.calibrate(raw, design, settle_s=0.5)
 
@@ -99,11 +101,11 @@ def _write_stats_only(bundle: Path, out: Path, man: dict, mean, std, prov: dict)
 
 def _finetune(run_path, walk_rec, mean, std, out_run: Path, epochs: int | None, log):
     """Step 3 of the bundle's run on the calibration walk; returns the saved run folder."""
-    import torch
+    from gaitcast.training import pipeline as P  # deferred: torch (train extra)
+    from gaitcast.training.run import load_run, save_run  # deferred: torch (train extra)
+    from gaitcast.training.steps import train_main  # deferred: torch (train extra)
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast.training import pipeline as P
-    from gaitcast.training.run import load_run, save_run
-    from gaitcast.training.steps import train_main
 
     run = load_run(run_path)
     if tuple(run.channels) != tuple(walk_rec.channels) or run.fs != walk_rec.emg_fs:
@@ -147,9 +149,7 @@ def calibrate_bundle(bundle, source, out, rest_s: float = 20.0, walk_s: float = 
                      run=None, finetune: bool = True, epochs: int | None = None, progress=print,
                      source_spec: str = "") -> dict:
     """Run the calibration on `source` and write the new bundle `out`. Returns its provenance."""
-    from gaitcast.data.recording import Recording
-    from gaitcast.dsp import ChainDesign
-
+    from gaitcast.training.export import export_run  # deferred: torch (train extra)
     bundle, out = Path(bundle), Path(out)
     if out.resolve() == bundle.resolve():
         raise ConfigError("calibration: --out must differ from --bundle (the original stays as it was)")
@@ -182,11 +182,10 @@ def calibrate_bundle(bundle, source, out, rest_s: float = 20.0, walk_s: float = 
                               f"({run_path or 'not named in the bundle'}); pass --run RUN, or --no-finetune "
                               "for new normalisation statistics only")
         try:
-            import torch  # noqa: F401
+            import torch  # noqa: F401  # deferred: torch (train extra)
         except ImportError as exc:
             raise ConfigError(f"calibration: fine-tuning needs torch ({exc}); install gaitcast[train] or "
                               "pass --no-finetune") from exc
-        from gaitcast.training.export import export_run
 
         walk_rec = Recording(walk, fs, angle, afs, channels, CALIB_SUBJECT, "walk")
         progress("calibration 3/3: fine-tune (Step 3) and export the new bundle")

@@ -16,7 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitcast.online.metrics import accuracy
+from gaitcast.metrics import accuracy
+from gaitcast.apps.simulator import SimOptions, SimulatorProcess
+from gaitcast.data import save_dataset, synth
+from gaitcast.data.labels import angle_on_emg_timeline
+from gaitcast.online.report import json_clean, write_report
+from gaitcast.online.session import OnlineSession
+from gaitcast.online.sinks import TargetSink
+from gaitcast.online.sources import ReplaySource
+from gaitcast.online.steal_attribution import steal_note
+from gaitcast.runtime import Runtime
 
 
 @dataclass
@@ -53,8 +62,7 @@ class Progress:
 
 
 def _config(plan: DemoPlan, model: str, target: str):
-    from gaitcast.training.config import load_config
-
+    from gaitcast.training.config import load_config  # deferred: torch (train extra)
     over = {"model": {"name": model}, "optim": {"seed": plan.seed, "threads": 1},
             "data": {"max_windows": plan.max_windows},
             "timing": {"epochs": plan.timing_epochs}, "main": {"epochs": plan.main_epochs},
@@ -64,9 +72,7 @@ def _config(plan: DemoPlan, model: str, target: str):
 
 def _offline(run, recs) -> dict:
     """Accuracy of a trained run on the held-out subject's test recordings (eqs. 10-12)."""
-    from gaitcast.data.labels import angle_on_emg_timeline
-    from gaitcast.training.run import predict
-
+    from gaitcast.training.run import predict  # deferred: torch (train extra)
     p_all, t_all = [], []
     for rec in recs:
         pr = predict(run, rec)
@@ -78,18 +84,8 @@ def _offline(run, recs) -> dict:
 
 
 def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none") -> dict:
-    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
-    from gaitcast.data import save_dataset
-    from gaitcast.data import synth
-    from gaitcast.training.export import export_run
-    from gaitcast.online.report import json_clean, write_report
-    from gaitcast.online.session import OnlineSession
-    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
-    from gaitcast.online.sinks import TargetSink
-    from gaitcast.online.sources import ReplaySource
-    from gaitcast.runtime import Runtime
-    from gaitcast.training.run import split_target, train_pipeline
-
+    from gaitcast.training.export import export_run  # deferred: torch (train extra)
+    from gaitcast.training.run import split_target, train_pipeline  # deferred: torch (train extra)
     plan = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -176,8 +172,6 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
 
 
 def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
-    from gaitcast.online.steal_attribution import steal_note
-
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
 

@@ -16,9 +16,10 @@ import tomllib
 from pathlib import Path
 
 from gaitcast.errors import ConfigError
-from gaitcast.evaluation import metrics
+from gaitcast import metrics
 from gaitcast.evaluation.experiment import load_results
 from gaitcast.evaluation.report import View, label, notes, sections, stat
+from gaitcast.evaluation.store import Store
 
 
 def losses(v: View) -> list[str]:
@@ -51,6 +52,7 @@ def losses(v: View) -> list[str]:
 
 
 def render(doc: dict, base: Path, out: Path) -> str:
+    from gaitcast.training.diagnostics import markdown  # deferred: torch (train extra)
     lines = [f"# {doc.get('title', 'Results')}", ""]
     if doc.get("intro"):
         lines += [doc["intro"].strip(), ""]
@@ -74,8 +76,6 @@ def render(doc: dict, base: Path, out: Path) -> str:
         lines += ["", "### Where the proposed model does not win", ""]
         lines += [f"- {s}" for s in lost] if lost else ["- nowhere in this grid (by mean RMSE over subjects)"]
         if run.get("diagnostics"):
-            from gaitcast.training.diagnostics import markdown
-            from gaitcast.evaluation.store import Store
 
             lines += ["", "### Diagnostics", "", markdown(Store(exp), int(run.get("timing_units", 3)))]
         if run.get("findings"):

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gaitcast.online.errors import SinkError
+from gaitcast_sim.simulator import Simulator, SpawnedSimulator
 
 
 @dataclass
@@ -27,8 +28,6 @@ class SimOptions:
 
 class SimulatorProcess:
     def __init__(self, folder, options: SimOptions | None = None):
-        from gaitcast_sim.simulator import SpawnedSimulator
-
         o = options or SimOptions()
         if o.link not in ("uart", "can"):
             raise SinkError(f"simulator link {o.link!r}: use uart or can")
@@ -97,8 +96,6 @@ class InProcessCanSimulator:
     a pseudo-terminal, the demo's default, to measure)."""
 
     def __init__(self, folder, channel: str = "gaitcast", start_angle_deg: float = 10.0):
-        from gaitcast_sim.simulator import Simulator
-
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.target_log = self.folder / "device_targets.csv"

@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast.errors import ConfigError
+from gaitcast.predict import recording_for_bundle, runtime_predict
+import json
 
 KINDS = ("none", "int8", "w8")
 W8_BLOCK = 128
@@ -52,8 +54,8 @@ def quantize(onnx_bytes: bytes, kind: str) -> bytes:
 def quantize_int8(onnx_bytes: bytes) -> bytes:
     """Dynamic int8 quantisation of the MatMul/Gemm weights (per output channel; activations are
     quantised per hop at run time)."""
-    import onnx
-    from onnxruntime.quantization import QuantType, quantize_dynamic
+    import onnx  # deferred: onnx (export and quantisation only)
+    from onnxruntime.quantization import QuantType, quantize_dynamic  # deferred: onnxruntime's Python API (checks only; the runtime loads the library itself)
 
     with tempfile.TemporaryDirectory() as d:
         src, dst = Path(d) / "fp32.onnx", Path(d) / "int8.onnx"
@@ -86,7 +88,7 @@ def _blockwise_q8(w_nk: np.ndarray, block: int):
 def _weight_nk(node, inits):
     """(N, K) weight of a Gemm/MatMul whose weight is a constant, or None when the node is not a
     plain x @ W (+ b) that MatMulNBits expresses."""
-    from onnx import helper, numpy_helper
+    from onnx import helper, numpy_helper  # deferred: onnx (export and quantisation only)
 
     if len(node.input) < 2 or node.input[1] not in inits:
         return None
@@ -103,8 +105,8 @@ def _weight_nk(node, inits):
 
 def quantize_w8(onnx_bytes: bytes, block: int = W8_BLOCK, accuracy_level: int = W8_ACCURACY_LEVEL) -> bytes:
     """Every Gemm/MatMul with a large constant weight as MatMulNBits (8 bits, see the module doc)."""
-    import onnx
-    from onnx import helper, numpy_helper
+    import onnx  # deferred: onnx (export and quantisation only)
+    from onnx import helper, numpy_helper  # deferred: onnx (export and quantisation only)
 
     m = onnx.load_from_string(onnx_bytes)
     g = m.graph
@@ -156,8 +158,8 @@ def quantize_w8(onnx_bytes: bytes, block: int = W8_BLOCK, accuracy_level: int = 
 
 def weight_bytes(onnx_path) -> int:
     """Bytes of the constant tensors (weights) of an ONNX file: what a batch-1 run reads."""
-    import onnx
-    from onnx import numpy_helper
+    import onnx  # deferred: onnx (export and quantisation only)
+    from onnx import numpy_helper  # deferred: onnx (export and quantisation only)
 
     m = onnx.load(str(onnx_path))
     return int(sum(len(t.raw_data) if t.raw_data else numpy_helper.to_array(t).nbytes for t in m.graph.initializer))
@@ -166,10 +168,6 @@ def weight_bytes(onnx_path) -> int:
 def accuracy_cost(fp32_bundle, quant_bundle, rec) -> dict:
     """RMSE of the float32 and the quantised bundle's raw model angle (C++ runtime, one stride per
     call) against the recording's true angle `horizon` samples after each window's end."""
-    import json
-
-    from gaitcast.predict import recording_for_bundle, runtime_predict
-
     man = json.loads((Path(fp32_bundle) / "manifest.json").read_text())
     raw = recording_for_bundle(rec, man)
     p32, pq = runtime_predict(fp32_bundle, raw), runtime_predict(quant_bundle, raw)

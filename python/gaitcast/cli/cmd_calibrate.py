@@ -1,5 +1,9 @@
 """`gaitcast calibrate --bundle B --source ... --out B2`: the paper's online calibration."""
 from __future__ import annotations
+from gaitcast.apps.calibrate import calibrate_bundle
+from gaitcast.online.labels import FileLabels, LslAngleLabels
+from gaitcast.online.sources import open_source
+import json
 
 
 def register(sub) -> None:
@@ -22,19 +26,12 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import json
-
-    from gaitcast.apps.calibrate import calibrate_bundle
-    from gaitcast.online.sources import open_source
-
     labels = None
     if args.labels:
         if args.labels.startswith("lsl:"):
-            from gaitcast.online.labels import LslAngleLabels
 
             labels = LslAngleLabels(args.labels[4:], lsl_config=args.lsl_config)
         else:
-            from gaitcast.online.labels import FileLabels
 
             path, _, q = args.labels.partition("?")
             key = dict(x.split("=", 1) for x in q.split("&") if "=" in x).get("recording") if q else None

@@ -4,6 +4,11 @@ from __future__ import annotations
 import warnings
 
 from gaitcast.cli._dataset_args import add_format_arg
+from gaitcast.data import gait_labels, load_dataset, subject_mask
+from gaitcast.data.plots import plot_decoupling, plot_mask
+from gaitcast.errors import DataError
+from pathlib import Path
+import numpy as np
 
 
 def register(sub) -> None:
@@ -25,11 +30,6 @@ def register(sub) -> None:
 
 
 def _info(args) -> int:
-    import numpy as np
-
-    from gaitcast.data import gait_labels, load_dataset
-    from gaitcast.errors import DataError
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ds = load_dataset(args.path, args.format)
@@ -56,11 +56,6 @@ def _info(args) -> int:
 
 
 def _plot(args) -> int:
-    from pathlib import Path
-
-    from gaitcast.data import gait_labels, load_dataset, subject_mask
-    from gaitcast.data.plots import plot_decoupling, plot_mask
-
     ds = load_dataset(args.path, args.format)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

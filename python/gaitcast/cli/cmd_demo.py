@@ -1,5 +1,6 @@
 """`gaitcast demo [--quick] [--out DIR] [--link uart|can]`: the whole system, no hardware."""
 from __future__ import annotations
+from gaitcast.apps.demo import print_demo_summary, run_demo
 
 
 def register(sub) -> None:
@@ -23,8 +24,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.apps.demo import print_demo_summary, run_demo
-
     s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize)
     print_demo_summary(s, args.out)
     return 0

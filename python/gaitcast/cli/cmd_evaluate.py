@@ -4,6 +4,10 @@ results.json, results.csv and report.md (docs/evaluation.md)."""
 from __future__ import annotations
 
 import sys
+from gaitcast.evaluation import grid
+from gaitcast.evaluation.experiment import load_results, run_experiment
+from gaitcast.evaluation.report import write_report
+from gaitcast.evaluation.store import Store
 
 
 def _list(conv=str):
@@ -12,7 +16,7 @@ def _list(conv=str):
         try:
             return [conv(t) for t in items]
         except ValueError:
-            import argparse
+            import argparse  # deferred: an optional import probed at run time
 
             raise argparse.ArgumentTypeError(f"expected a comma-separated list of {conv.__name__}, got {text!r}")
     return parse
@@ -57,12 +61,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.evaluation import grid
-    from gaitcast.evaluation.experiment import load_results, run_experiment
-
     if args.report_only:
-        from gaitcast.evaluation.report import write_report
-        from gaitcast.evaluation.store import Store
 
         path = write_report(args.out, load_results(args.out), Store(args.out))
         print(f"report: {path}")

@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 import sys
+from gaitcast.data.loaders import load_dataset, pick_recording
+from gaitcast.errors import ConfigError
+from pathlib import Path
+import json
 
 
 def register(sub) -> None:
@@ -28,8 +32,6 @@ def register(sub) -> None:
 
 
 def _recording(ds, key, target):
-    from gaitcast.data.loaders import pick_recording
-
     if key is None and target is not None:
         for r in ds.recordings:
             if r.subject == target:
@@ -38,12 +40,7 @@ def _recording(ds, key, target):
 
 
 def run(args) -> int:
-    import json
-    from pathlib import Path
-
-    from gaitcast.errors import ConfigError
-    from gaitcast.training.export import export_run
-
+    from gaitcast.training.export import export_run  # deferred: torch (train extra)
     kind = args.quantize or "none"
     if args.int8:
         if kind not in ("none", "int8"):
@@ -57,7 +54,6 @@ def run(args) -> int:
     quality = {"saturation_abs": args.saturation} if args.saturation is not None else None
     raw = rec = None
     if args.data:
-        from gaitcast.data.loaders import load_dataset
 
         target = json.loads((Path(args.run) / "run.json").read_text()).get("target") \
             if (Path(args.run) / "run.json").is_file() else None

@@ -4,6 +4,8 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+from gaitcast.online.lsl_outlet import LslReplay
+from gaitcast.online.sources import load_recording
 
 
 def register(sub) -> None:
@@ -23,9 +25,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.online.lsl_outlet import LslReplay
-    from gaitcast.online.sources import load_recording
-
     rec = load_recording(args.file, args.recording)
     pub = LslReplay(rec, args.name, speed=args.speed, with_angle=args.with_angle,
                     lsl_config=args.lsl_config)

@@ -6,8 +6,11 @@ in the bundle's provenance). All three share the windows, mask slice, hold polic
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
+from gaitcast import predict as P
+from gaitcast.bundle.manifest import read_manifest
+from gaitcast.data.loaders import load_dataset, pick_recording
+from gaitcast.errors import BundleError, ConfigError
 
 
 def register(sub) -> None:
@@ -26,11 +29,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.data.loaders import load_dataset, pick_recording
-    from gaitcast.errors import BundleError, ConfigError
-    from gaitcast.bundle.manifest import read_manifest
-    from gaitcast import predict as P
-
     bundle = Path(args.bundle)
     man = read_manifest(bundle)  # the runtime's own checks, for every engine
     rec = pick_recording(load_dataset(args.data), args.recording)

@@ -1,5 +1,6 @@
 """`gaitcast report SESSION`: redraw report.md and the figures from a session log."""
 from __future__ import annotations
+from gaitcast.online.report import write_report
 
 
 def register(sub) -> None:
@@ -13,8 +14,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.online.report import write_report
-
     s = write_report(args.session, args.out)
     print(f"report: {s['targets']} targets, e2e p50 {s['e2e_p50_ms']:.3f} ms p99 {s['e2e_p99_ms']:.3f} ms, "
           f"lead time {s['lead_time_ms']:.2f} ms, missed deadlines {s['missed_deadlines']}, "

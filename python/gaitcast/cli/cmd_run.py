@@ -4,6 +4,13 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from gaitcast.errors import ConfigError
+from gaitcast.online.report import write_report
+from gaitcast.online.session import OnlineSession
+from gaitcast.online.sinks import TargetSink
+from gaitcast.online.sources import open_source
+from gaitcast.online.steal_attribution import steal_note
+from gaitcast.runtime import Runtime
 
 
 def register(sub) -> None:
@@ -38,8 +45,6 @@ def register(sub) -> None:
 
 
 def _link_options(items) -> dict:
-    from gaitcast.errors import ConfigError
-
     out = {}
     for it in items:
         k, sep, v = it.partition("=")
@@ -56,8 +61,6 @@ def _link_options(items) -> dict:
 
 
 def print_summary(s: dict, out=sys.stdout) -> None:
-    from gaitcast.online.steal_attribution import steal_note
-
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
 
@@ -92,13 +95,6 @@ def print_summary(s: dict, out=sys.stdout) -> None:
 
 
 def run(args) -> int:
-    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime)
-    from gaitcast.online.report import write_report
-    from gaitcast.online.session import OnlineSession
-    from gaitcast.online.sinks import TargetSink
-    from gaitcast.online.sources import open_source
-    from gaitcast.runtime import Runtime
-
     rt = Runtime(args.bundle)
     source = open_source(args.source, lsl_config=args.lsl_config)
     log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
@@ -110,7 +106,7 @@ def run(args) -> int:
         if spec == "can:virtual" or spec.startswith("can:virtual:"):
             # python-can's virtual bus lives inside one process: nothing outside this one could
             # answer on it, so the simulated actuator runs here, on a thread.
-            from gaitcast.apps.simulator import InProcessCanSimulator
+            from gaitcast.apps.simulator import InProcessCanSimulator  # deferred: an optional import probed at run time
 
             sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
             spec = sim.sink_spec
@@ -125,7 +121,7 @@ def run(args) -> int:
                                 progress=None if args.quiet else (lambda line: print(line, flush=True)),
                                 meta={"command": " ".join(sys.argv)})
         if args.keep_cpus_awake:
-            from gaitcast.online.keep_awake import KeepAwake
+            from gaitcast.online.keep_awake import KeepAwake  # deferred: an optional import probed at run time
 
             awake = KeepAwake().start()
         print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "

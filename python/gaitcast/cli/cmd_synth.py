@@ -1,10 +1,12 @@
 """`gaitcast synth --out DIR ...`: write a synthetic native dataset (gaitcast.data.synth)."""
 from __future__ import annotations
+from gaitcast.data import save_dataset
+from gaitcast.data.synth import generate
+import argparse
+import time
 
 
 def _floats(s: str) -> tuple[float, ...]:
-    import argparse
-
     try:
         return tuple(float(x) for x in s.split(",") if x.strip())
     except ValueError:
@@ -33,11 +35,6 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
-    import time
-
-    from gaitcast.data import save_dataset
-    from gaitcast.data.synth import generate
-
     t0 = time.perf_counter()
     ds = generate(subjects=args.subjects, speeds=args.speeds, trials=args.trials, duration_s=args.duration,
                   channels=args.channels, emg_fs=args.emg_fs, angle_fs=args.angle_fs, seed=args.seed,

@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 import sys
+from gaitcast.data import load_dataset
+from gaitcast.errors import ConfigError
+from pathlib import Path
+import json
 
 
 def register(sub) -> None:
@@ -30,13 +34,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from gaitcast.data import load_dataset
-    from gaitcast.errors import ConfigError
-    from gaitcast.training.config import load_config, parse_set
-    from gaitcast.training.run import split_target, train_pipeline
-
+    from gaitcast.training.config import load_config, parse_set, to_toml  # deferred: torch (train extra)
+    from gaitcast.training.run import plan, split_target, train_pipeline  # deferred: torch (train extra)
     over = parse_set(args.set)
     if args.model:
         over.setdefault("model", {})["name"] = args.model
@@ -65,10 +64,7 @@ def run(args) -> int:
     else:
         train, calib = list(ds), []
     if args.dry_run:
-        import json
 
-        from gaitcast.training.config import to_toml
-        from gaitcast.training.run import plan
 
         print(json.dumps(dict(plan(train, calib, cfg), data=str(args.data), out=str(out)), indent=1))
         print(to_toml(cfg))

@@ -25,7 +25,7 @@ def _muscle_of(label: str) -> str | None:
 
 
 def read_c3d_file(path, emg=None, knee=None, side: str | None = None) -> Recording:
-    import ezc3d
+    import ezc3d  # deferred: ezc3d (c3d extra)
 
     path = Path(path)
     try:

@@ -17,6 +17,7 @@ import numpy as np
 
 from gaitcast.data.recording import MUSCLES, Dataset, Recording
 from gaitcast.errors import DataError
+from gaitcast.data.labels import angle_on_emg_timeline
 
 KNEE_COLUMNS = ("knee", "knee_angle", "knee_deg")
 
@@ -93,8 +94,6 @@ def load_csv(path, fs: float | None = None) -> Dataset:
 
 def write_csv(rec: Recording, path) -> Path:
     """Write a recording in the CSV convention (the angle is resampled onto the EMG rows)."""
-    from gaitcast.data.labels import angle_on_emg_timeline
-
     path = Path(path)
     a = angle_on_emg_timeline(rec)
     t = np.arange(rec.emg.shape[0]) / rec.emg_fs

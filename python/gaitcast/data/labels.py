@@ -76,7 +76,7 @@ def detect_gait_cycles(angle, fs: float, min_cycle_s: float = MIN_CYCLE_S,
     Standing pauses contain no peak; the long interval spanning one is rejected by `decouple`.
     Returns an empty array when the angle does not move like walking.
     """
-    from scipy import signal
+    from scipy import signal  # deferred: scipy (filter design only; a board runs stored coefficients)
 
     x = np.asarray(angle, dtype=np.float64).reshape(-1)
     if fs <= 0:
@@ -115,7 +115,7 @@ def detect_gait_cycles(angle, fs: float, min_cycle_s: float = MIN_CYCLE_S,
 
 def _still_mask(x: np.ndarray, win: int, tol: float) -> np.ndarray:
     """True where the angle stays within `tol` degrees over a `win`-sample window (standing)."""
-    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d  # deferred: scipy (filter design only; a board runs stored coefficients)
 
     win = max(3, int(win))
     rng = maximum_filter1d(x, win) - minimum_filter1d(x, win)

@@ -6,14 +6,14 @@ Used by the synthetic-data test and `gaitcast bench data`; a model worth its nam
 from __future__ import annotations
 
 import numpy as np
+from gaitcast.data.labels import gait_labels
+from gaitcast.data.masks import rectified
+from gaitcast.data.windows import WindowSpec, window_starts
 
 
 def envelope_features(rec, spec=None, points: int = 20):
-    from scipy import signal
+    from scipy import signal  # deferred: scipy (filter design only; a board runs stored coefficients)
 
-    from gaitcast.data.labels import gait_labels
-    from gaitcast.data.masks import rectified
-    from gaitcast.data.windows import WindowSpec, window_starts
 
     spec = spec or WindowSpec()
     L, _, H = spec.samples(rec.emg_fs)

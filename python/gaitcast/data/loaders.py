@@ -10,6 +10,11 @@ from pathlib import Path
 
 from gaitcast.data.recording import Dataset
 from gaitcast.errors import DataError
+from gaitcast.data import native, uci
+from gaitcast.data.c3d import load_c3d
+from gaitcast.data.csvfmt import load_csv
+from gaitcast.data.native import load_native
+from gaitcast.data.uci import load_uci
 
 FORMATS = ("native", "uci", "csv", "c3d")
 
@@ -19,8 +24,6 @@ def _files(path: Path, suffixes) -> list[Path]:
 
 
 def detect_format(path) -> str:
-    from gaitcast.data import native, uci
-
     p = Path(path)
     if not p.exists():
         raise DataError(f"{p}: no such file or folder; give a dataset folder, a UCI .txt, a .csv or a .c3d file")
@@ -56,15 +59,11 @@ def load_dataset(path, format: str | None = None, **options) -> Dataset:
     if not p.exists():
         raise DataError(f"{p}: no such file or folder")
     if fmt == "native":
-        from gaitcast.data.native import load_native
         return load_native(p.parent if p.is_file() else p)
     if fmt == "uci":
-        from gaitcast.data.uci import load_uci
         return load_uci(p, **options)
     if fmt == "csv":
-        from gaitcast.data.csvfmt import load_csv
         return load_csv(p, **options)
-    from gaitcast.data.c3d import load_c3d
     return load_c3d(p, **options)
 
 

@@ -17,6 +17,9 @@ import math
 import numpy as np
 
 from gaitcast.errors import ConfigError, DataError
+from gaitcast import dsp
+from gaitcast.data.labels import REL_CYCLE_BAND, gait_labels
+import warnings
 
 THRESHOLDS = ("q1", "mean", "q3")
 
@@ -24,10 +27,7 @@ THRESHOLDS = ("q1", "mean", "q3")
 def rectified(rec, design=None) -> np.ndarray:
     """Band-passed, notched, rectified EMG of a recording (float32 (n, C)), no z-score: the same C++
     chain as training and the runtime."""
-    from gaitcast import dsp
-
     if design is None:
-        import warnings
 
         # design_chain's clamp of 500 Hz to 0.45 fs is expected for 1000 Hz data: not worth a
         # warning per recording here (the design's `notes` still record it).
@@ -80,7 +80,6 @@ def detect_activation(x, fs: float, threshold: str = "mean", detect_ms: float = 
 
 
 def _cycle_pairs(boundaries, n: int, valid=None) -> np.ndarray:
-    from gaitcast.data.labels import REL_CYCLE_BAND
 
     b = np.asarray(boundaries, dtype=np.int64).reshape(-1)
     if b.size < 2:
@@ -181,8 +180,6 @@ def activation_filter(x, m) -> np.ndarray:
 
 def subject_mask(recordings, threshold: str = "mean", bins: int = 100, design=None) -> np.ndarray:
     """The principal mask of one subject from all its recordings (cycles pooled, equal weight)."""
-    from gaitcast.data.labels import gait_labels
-
     recordings = list(recordings)
     if not recordings:
         raise DataError("no recordings given for the subject mask")

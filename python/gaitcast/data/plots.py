@@ -8,10 +8,10 @@ import numpy as np
 
 
 def _plt():
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (figures only)
 
     matplotlib.use("Agg")  # files only, no display
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (figures only)
 
     return plt
 

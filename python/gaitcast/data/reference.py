@@ -21,6 +21,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+import warnings
 
 REFERENCE_FILE = Path(__file__).with_name("reference_curves.json")
 # gaitcast muscle code -> column of falisse's EMG.subject1.
@@ -35,8 +36,8 @@ SANTUZ_MUSCLES = ("RF", "VM", "VL", "ST", "BF", "TA", "GM", "GL")
 
 
 def build_reference(folder) -> dict:
-    import scipy.io as sio
-    from scipy import signal
+    import scipy.io as sio  # deferred: scipy (filter design only; a board runs stored coefficients)
+    from scipy import signal  # deferred: scipy (filter design only; a board runs stored coefficients)
 
     folder = Path(folder)
     m = sio.loadmat(folder / "falisse-3dpredictsim" / "ExperimentalData.mat",
@@ -53,10 +54,9 @@ def build_reference(folder) -> dict:
         tr = tr[:, np.all(np.isfinite(tr), axis=0)]
         emg[code] = np.round(tr.mean(axis=1), 6).tolist()
 
-    import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # rdata: no constructor for R class "EMG" (harmless)
-        import rdata
+        import rdata  # deferred: rdata (R data files only)
         raw = rdata.read_rda(str(folder / "santuz2020" / "RAW_DATA.RData"))["RAW_DATA"]
     trial = raw[next(iter(raw))]
     e = trial["emg"]

@@ -19,6 +19,7 @@ import numpy as np
 
 from gaitcast.data.recording import DEFAULT_CHANNELS, Dataset, Recording, check_channels
 from gaitcast.errors import ConfigError
+from gaitcast.data.reference import load_reference
 
 GENERATOR_VERSION = 1
 DEFAULT_SPEEDS = (2.5, 3.0, 3.5, 4.0)
@@ -53,9 +54,8 @@ class SubjectParams:
 
 
 def _tables():
-    from scipy.signal import resample
+    from scipy.signal import resample  # deferred: scipy (filter design only; a board runs stored coefficients)
 
-    from gaitcast.data.reference import load_reference
 
     ref = load_reference()
     knee = np.asarray(ref["knee_flexion_deg"]["mean"], float)
@@ -112,7 +112,7 @@ def stride_time(params: SubjectParams, speed_kmh: float) -> float:
 
 def _carrier_fir(ref: dict, fs: float, taps: int = 129) -> np.ndarray:
     """FIR whose magnitude response follows the measured raw-EMG spectrum (unit output variance)."""
-    from scipy.signal import firwin2
+    from scipy.signal import firwin2  # deferred: scipy (filter design only; a board runs stored coefficients)
 
     f = np.asarray(ref["raw_emg"]["freq_hz"])
     g = np.sqrt(np.asarray(ref["raw_emg"]["psd_norm"]))
@@ -134,7 +134,7 @@ def generate_recording(params: SubjectParams, speed_kmh: float, trial: int, dura
                        channels=DEFAULT_CHANNELS, emg_fs: float = 1200.0, angle_fs: float = 60.0,
                        seed: int = 0, mains_hz: float = 50.0, subject_index: int = 0,
                        speed_index: int = 0, emd_s: float | None = None, pauses: int = 0) -> Recording:
-    from scipy import signal
+    from scipy import signal  # deferred: scipy (filter design only; a board runs stored coefficients)
 
     ref, knee_t, env_t = _tables()
     chans = tuple(channels)

@@ -16,6 +16,7 @@ import numpy as np
 
 from gaitcast.data.recording import Dataset, Recording
 from gaitcast.errors import DataError
+from gaitcast.data.labels import _still_mask
 
 UCI_CHANNELS = ("RF", "BF", "VM", "ST")
 UCI_FS = 1000.0
@@ -41,8 +42,6 @@ def _normalise_goniometer(fx: np.ndarray, fs: float) -> tuple[np.ndarray, dict]:
     so the distribution's long tail points towards flexion. Offset: the median of still stretches
     (standing) when there are at least 0.5 s of them, else the 5th percentile (stance extension).
     """
-    from gaitcast.data.labels import _still_mask
-
     med = np.median(fx)
     lo, hi = np.percentile(fx, [1, 99])
     flipped = (hi - med) < (med - lo)

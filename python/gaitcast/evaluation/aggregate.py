@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from gaitcast.evaluation import metrics
+from gaitcast import metrics
 from gaitcast.evaluation.grid import cell_key
 from gaitcast.evaluation.store import Store
 

@@ -15,8 +15,12 @@ import numpy as np
 from gaitcast.data.labels import gait_labels
 from gaitcast.data.windows import WindowSpec, window_starts
 from gaitcast.errors import DataError
-from gaitcast.evaluation import metrics, protocols
+from gaitcast import metrics
+from gaitcast.evaluation import protocols
 from gaitcast.evaluation.models import FitTask, resolve, uses_mask
+from gaitcast.data import load_dataset
+from gaitcast.data.masks import subject_mask
+import hashlib
 
 EXTREMA_FRACTION = 0.05  # "near a peak/valley": within 5 % of the cycle's duration of it
 
@@ -27,7 +31,6 @@ def load(path: str, fmt: str | None):
     """The dataset at `path`, loaded once per process."""
     key = (str(path), fmt)
     if key not in _DATA_CACHE:
-        from gaitcast.data import load_dataset
 
         _DATA_CACHE.clear()  # one dataset per worker at a time: bounded memory
         _DATA_CACHE[key] = load_dataset(path, format=fmt)
@@ -52,8 +55,6 @@ def split_of(ds, u: dict) -> protocols.Split:
 def target_mask(split: protocols.Split, threshold: str):
     """The target's principal activation mask and where it came from. With calibration data it is
     the target's own; without (k = 0) it is the average of the training subjects' masks."""
-    from gaitcast.data.masks import subject_mask
-
     if split.calib:
         try:
             return subject_mask(split.calib, threshold), "calibration"
@@ -145,8 +146,6 @@ def score(pred: dict) -> dict:
 def state_digest(fitted, mask) -> str | None:
     """SHA-256 of everything the model learnt (its `state()`) and the mask it was given: two runs
     with the same digest fitted the same thing (the leakage test compares them)."""
-    import hashlib
-
     state = getattr(fitted, "state", None)
     if state is None:
         return None

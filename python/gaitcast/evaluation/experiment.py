@@ -9,6 +9,8 @@ from gaitcast.evaluation import aggregate, grid
 from gaitcast.evaluation.runner import Progress, RunSummary, run_units
 from gaitcast.evaluation.provenance import versions_of
 from gaitcast.evaluation.store import Store
+from gaitcast.data import load_dataset
+from gaitcast.evaluation.report import write_report
 
 
 def run_experiment(spec: grid.GridSpec, out, backend: str = "local", workers: int | None = None,
@@ -17,7 +19,6 @@ def run_experiment(spec: grid.GridSpec, out, backend: str = "local", workers: in
                    ) -> tuple[dict, RunSummary]:
     """Run the grid's unfinished units, then write results.json, results.csv and report.md from the
     whole store. `collect_only`: run nothing, only rebuild those files (e.g. while a run goes on)."""
-    from gaitcast.data import load_dataset
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -56,7 +57,6 @@ def run_experiment(spec: grid.GridSpec, out, backend: str = "local", workers: in
     store.write_json("results.json", results)
     aggregate.write_csv(out / "results.csv", rows)
     if report:
-        from gaitcast.evaluation.report import write_report
 
         write_report(out, results, store)
     return results, summary

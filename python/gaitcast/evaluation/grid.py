@@ -19,7 +19,9 @@ from pathlib import Path
 
 from gaitcast.errors import ConfigError
 from gaitcast.evaluation import protocols
-from gaitcast.evaluation.models import normalise_variant, uses_mask
+from gaitcast.evaluation.models import normalise_variant, uses_mask, resolve
+from gaitcast.data.windows import WindowSpec
+import numpy as np
 
 UNIT_SCHEMA = 1
 THRESHOLDS = ("q1", "mean", "q3")
@@ -72,7 +74,6 @@ class GridSpec:
             raise ConfigError(f"calib_fraction must be between 0 and 1 (e.g. 0.3), got {self.calib_fraction}")
         if self.epochs is not None and int(self.epochs) < 1:
             raise ConfigError(f"epochs must be >= 1, got {self.epochs}")
-        from gaitcast.evaluation.models import resolve
 
         axes = {"models", "variants", "thresholds", "target_trials", "seeds", "subjects", "epochs", "train"}
         for i, part in enumerate(self.part):
@@ -140,7 +141,6 @@ def expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
 
 
 def _expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
-    from gaitcast.data.windows import WindowSpec
 
     wspec = WindowSpec(spec.window_s, spec.stride_s, spec.horizon_s)
     ks = spec.target_trials if spec.protocol == "loso" else [0]
@@ -178,8 +178,6 @@ def _expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
 def fingerprint(ds) -> str:
     """A content hash of the dataset (keys, rates, shapes and every sample): results are only reused
     for the same data."""
-    import numpy as np
-
     h = hashlib.sha256()
     for r in ds:
         h.update(f"{r.key}|{r.emg_fs}|{r.angle_fs}|{r.emg.shape}|{r.channels}|{r.speed_kmh}".encode())

@@ -27,6 +27,7 @@ import numpy as np
 from gaitcast.data.recording import Dataset, Recording
 from gaitcast.data.windows import WindowSpec
 from gaitcast.errors import ConfigError, DataError
+from gaitcast.data.labels import angle_on_emg_timeline
 
 PROTOCOLS = ("loso", "trials")
 CALIB_PIECES = 3  # k in {0..3} target trials (Table V's columns)
@@ -69,7 +70,6 @@ def slice_recording(rec: Recording, start: int, end: int, part: str) -> Recordin
     else:
         # The cut falls between angle samples: carry the angle at the EMG rate (the labels'
         # timeline), so the slice's labels equal the original's sample for sample.
-        from gaitcast.data.labels import angle_on_emg_timeline
 
         angle, angle_fs = angle_on_emg_timeline(rec)[start:end], rec.emg_fs
     key, s0, _ = source_range(rec)

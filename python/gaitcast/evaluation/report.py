@@ -12,8 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitcast.evaluation import metrics
+from gaitcast import metrics
 from gaitcast.evaluation.protocols import _natural
+from gaitcast.evaluation.models import normalise_variant
+import json
 
 FIG7_SECONDS = 6.0
 
@@ -81,7 +83,6 @@ def table(headers, rows) -> str:
 # ---------------------------------------------------------------- choosing rows
 class View:
     """The collapsed cells of a run and the choices every table shares."""
-
     def __init__(self, results: dict):
         self.results = results
         self.cells = collapse(results)
@@ -93,7 +94,6 @@ class View:
         n_models = {k: len({c["model"] for c in self.cells if c["k"] == k}) for k in ks}
         self.k_main = max(ks, key=lambda k: (n_models[k], k)) if ks else 0
         variants = [v for v in (g.get("variants") or []) if v]
-        from gaitcast.evaluation.models import normalise_variant
 
         self.main_variant = normalise_variant("proposed", variants[0]) if variants else "ABC"
         thr = [str(t).lower() for t in (g.get("thresholds") or ["mean"])]
@@ -238,10 +238,10 @@ def table_extrema(v: View, k: int) -> str:
 
 # ---------------------------------------------------------------- figures
 def _plt():
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (figures only)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (figures only)
 
     return plt
 
@@ -279,8 +279,6 @@ def fig_curves(v: View, store, k: int, path: Path) -> str | None:
 
 
 def _unit_predictions(store, cell, subject):
-    import json
-
     for h in cell["units"]:
         try:
             cfg = json.loads((store.dir(h) / "config.json").read_text())

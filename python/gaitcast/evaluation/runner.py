@@ -23,6 +23,10 @@ from dataclasses import dataclass, field
 from gaitcast.errors import ConfigError
 from gaitcast.evaluation import cell
 from gaitcast.evaluation.store import Store
+from gaitcast.evaluation.provenance import code_version
+import ctypes
+import multiprocessing as mp
+import signal
 
 WORKER_THREADS_ENV = "GAITCAST_WORKER_THREADS"
 
@@ -82,8 +86,6 @@ def _die_with(parent: int) -> None:
     """SIGTERM this pool worker when the run's process dies (killed, hung up): an orphan would go on
     writing units that the next run, holding the lock, is redoing."""
     if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
 
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
@@ -128,7 +130,6 @@ def _run_locked(units, store, backend, workers, scheduler, threads, progress, re
     progress.say(f"evaluate: {len(units)} units, {summary.skipped} already finished, "
                  f"{summary.resumed} interrupted (redone), {len(todo)} to run on {backend}")
 
-    from gaitcast.evaluation.provenance import code_version
 
     version = code_version()  # the client's: remote Dask workers are expected to run the same code
 
@@ -149,7 +150,6 @@ def _run_locked(units, store, backend, workers, scheduler, threads, progress, re
             store.mark_running(u, run_id)
             finish(u, _run_one(u, str(store.work_dir(u["hash"])), threads))
     elif backend == "local":
-        import multiprocessing as mp
 
         with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
                                  initializer=_init_worker, initargs=(threads, os.getpid())) as pool:
@@ -173,7 +173,7 @@ def _result_of(fut) -> dict:
 
 def _run_dask(todo, store, run_id, workers, scheduler, threads, finish) -> None:
     try:
-        from distributed import Client, LocalCluster, as_completed as d_completed
+        from distributed import Client, LocalCluster, as_completed as d_completed  # deferred: dask.distributed (cluster extra)
     except ImportError as exc:
         raise ConfigError("the dask backend needs dask[distributed]: pip install 'gaitcast[cluster]'") from exc
     cluster = None

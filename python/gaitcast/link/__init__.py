@@ -7,11 +7,15 @@ gear_ratio, offset_rad, kp, kd, plus python-can bus options.
 from __future__ import annotations
 
 from gaitcast.errors import ConfigError
-from gaitcast.link.base import Link, LinkError, LinkStats, now_us
+from gaitcast.link.base import Link, LinkError, LinkStats
+from gaitcast.clock import wire_diff_us, wire_us
 from gaitcast.link.protocol import Config, Nack, Status, Telemetry
+from gaitcast.link.can import CanLink
+from gaitcast.link.null import NullLink
+from gaitcast.link.uart import UartLink
 
 __all__ = ["open_link", "Link", "LinkError", "LinkStats", "Telemetry", "Status", "Config", "Nack",
-           "now_us"]
+           "wire_us"]
 
 _USAGE = ("use uart:PORT[@BAUD], can:slcan:PORT, can:socketcan:CHANNEL, can:virtual[:CHANNEL] "
           "or none")
@@ -24,7 +28,6 @@ def open_link(spec: str, **options) -> Link:
     if kind == "none":
         if rest or options:
             raise ConfigError(f"link 'none' takes no port or options (got {spec!r} {options})")
-        from gaitcast.link.null import NullLink
         return NullLink()
     if kind == "uart":
         if not rest:
@@ -35,7 +38,6 @@ def open_link(spec: str, **options) -> Link:
         except ValueError:
             raise ConfigError(f"baud rate {baud!r} in {spec!r} is not a number: "
                               "e.g. uart:/dev/ttyUSB0@921600") from None
-        from gaitcast.link.uart import UartLink
         return UartLink(port, baud_i, **options)
     if kind == "can":
         iface, _, channel = rest.partition(":")
@@ -44,6 +46,5 @@ def open_link(spec: str, **options) -> Link:
         if iface in ("slcan", "socketcan") and not channel:
             raise ConfigError(f"link spec {spec!r} lacks the {'port' if iface == 'slcan' else 'channel'}:"
                               f" e.g. can:{iface}:{'/dev/ttyACM0' if iface == 'slcan' else 'can0'}")
-        from gaitcast.link.can import CanLink
         return CanLink(iface, channel or "gaitcast", **options)
     raise ConfigError(f"unknown link kind {kind!r} in {spec!r}: {_USAGE}")

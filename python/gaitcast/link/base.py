@@ -5,7 +5,7 @@ import abc
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from gaitcast.errors import GaitcastError
 from gaitcast.link.protocol import Config, Status, Telemetry
@@ -13,16 +13,6 @@ from gaitcast.link.protocol import Config, Status, Telemetry
 
 class LinkError(GaitcastError):
     """The link failed: the device did not answer, refused a command, or the port vanished."""
-
-
-def now_us() -> int:
-    """CLOCK_MONOTONIC microseconds modulo 2^32: the time base shared with the device."""
-    return (time.monotonic_ns() // 1000) & 0xFFFFFFFF
-
-
-def wrap_diff_us(later: int, earlier: int) -> int:
-    d = (later - earlier) & 0xFFFFFFFF
-    return d - (1 << 32) if d >= 1 << 31 else d
 
 
 @dataclass
@@ -72,7 +62,6 @@ class Link(abc.ABC):
     calls never wait: send_target writes one frame and returns its sequence number; poll returns
     the telemetry that has arrived.
     """
-
     timeout_s: float = 0.5
 
     def __init__(self) -> None:
@@ -115,7 +104,6 @@ class Link(abc.ABC):
 
     @staticmethod
     def _merge_config(current: Config, config: Config | None, fields: dict) -> Config:
-        from dataclasses import replace
         if config is not None and fields:
             raise TypeError("set_config takes a Config or keyword fields, not both")
         bad = set(fields) - {"watchdog_ms", "min_angle_deg", "max_angle_deg", "max_rate_dps"}

@@ -18,9 +18,9 @@ from collections import deque
 
 
 from gaitcast.errors import ConfigError
-from gaitcast.link import mit
-from gaitcast.link import protocol as P
-from gaitcast.link.base import Link, LinkError, now_us, wrap_diff_us
+from gaitcast.link import mit, protocol as P
+from gaitcast.link.base import Link, LinkError
+from gaitcast.clock import wire_diff_us, wire_us
 
 
 class CanLink(Link):
@@ -30,7 +30,7 @@ class CanLink(Link):
                  bitrate: int = 1_000_000, timeout_s: float = 0.5,
                  motor_range: mit.MotorRange | None = None, **bus_options) -> None:
         super().__init__()
-        import can
+        import can  # deferred: python-can (CAN links only)
 
         if profile not in mit.PROFILES:
             raise ConfigError(f"unknown CAN profile {profile!r}: use {' or '.join(mit.PROFILES)}")
@@ -73,7 +73,7 @@ class CanLink(Link):
 
     # -- frames
     def _send(self, data: bytes) -> None:
-        import can
+        import can  # deferred: python-can (CAN links only)
         try:
             self.bus.send(can.Message(arbitration_id=self._cmd_id, is_extended_id=self._cmd_ext,
                                       data=data), timeout=self._send_timeout)
@@ -108,7 +108,7 @@ class CanLink(Link):
             self.stats.received += 1
             self.stats.heard()
             self._last_reply = rep
-            out.append((rep, now_us()))
+            out.append((rep, wire_us()))
         return out
 
     def _exchange(self, data: bytes) -> mit.MotorReply:
@@ -133,7 +133,7 @@ class CanLink(Link):
     # -- status
     def _status(self) -> P.Status:
         return P.Status(self._state, self._faults, self.stats.received & 0xFFFF,
-                        self.stats.errors.get("crc", 0), self.stats.errors.get("frame", 0), now_us())
+                        self.stats.errors.get("crc", 0), self.stats.errors.get("frame", 0), wire_us())
 
     def _check_faults(self, rep: mit.MotorReply) -> None:
         hot = rep.error == 1 or (rep.temperature_c is not None and rep.temperature_c > 80.0)
@@ -152,7 +152,7 @@ class CanLink(Link):
         self._outstanding.clear()
         self.angle_at_enable = self.map.to_knee(rep.p)
         self._last_cmd_angle = self.angle_at_enable  # rate-limit from the measured angle
-        self._last_cmd_us = now_us()
+        self._last_cmd_us = wire_us()
         return self._status()
 
     def disable(self) -> P.Status:
@@ -201,7 +201,7 @@ class CanLink(Link):
             raise ConfigError(f"target angle {angle_deg} / velocity {velocity_dps} is not finite")
         seq = self.next_seq()
         self._check_watchdog()
-        t = now_us()
+        t = wire_us()
         if self._state != P.ACTIVE:
             self.stats.error(f"nack_{P.NACK_NOT_ENABLED}")
             return seq  # as the UART device would NACK: nothing is sent
@@ -213,7 +213,7 @@ class CanLink(Link):
         v = min(max(velocity_dps, -c.max_rate_dps), c.max_rate_dps)
         if v != velocity_dps:
             clamp |= P.FAULT_RATE_CLAMP
-        dt = max(wrap_diff_us(t, self._last_cmd_us), 1000) / 1e6
+        dt = max(wire_diff_us(t, self._last_cmd_us), 1000) / 1e6
         step = c.max_rate_dps * dt
         prev = self._last_cmd_angle if self._last_cmd_angle is not None else a
         if abs(a - prev) > step:
@@ -232,7 +232,7 @@ class CanLink(Link):
             self.stats.error("unmatched")
             return
         seq, t_emg, t_send, clamp = self._outstanding.popleft()
-        lat = wrap_diff_us(t_rx, t_send)
+        lat = wire_diff_us(t_rx, t_send)
         self.stats.latencies_us.append(lat)
         self._check_faults(rep)
         self._faults = (self._faults & ~(P.FAULT_JOINT_CLAMP | P.FAULT_RATE_CLAMP)) | clamp
@@ -248,7 +248,7 @@ class CanLink(Link):
         if self._state != P.ACTIVE:
             return
         wd_s = self._config.watchdog_ms / 1000
-        idle = wrap_diff_us(now_us(), self._last_cmd_us) / 1e6 > wd_s
+        idle = wire_diff_us(wire_us(), self._last_cmd_us) / 1e6 > wd_s
         unanswered = bool(self._outstanding) and self.stats.silent_for_s() > wd_s
         if idle or unanswered:
             self._state = P.SAFE

@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 from gaitcast.link import protocol as P
-from gaitcast.link.base import Link, now_us
+from gaitcast.link.base import Link
+from gaitcast.clock import wire_diff_us, wire_us
 
 
 class NullLink(Link):
@@ -40,7 +41,7 @@ class NullLink(Link):
 
     def send_target(self, angle_deg, velocity_dps=0.0, t_emg_us=None, flags=0) -> int:
         self.stats.sent += 1
-        self.last_send_us = now_us()
+        self.last_send_us = wire_us()
         return self.next_seq()
 
     def poll(self):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from enum import IntEnum, IntFlag
 
 from gaitcast.limits import DEFAULT_LIMITS, Limits
 
@@ -27,14 +28,40 @@ COMMAND_NAMES = {
     CONFIG: "CONFIG", NACK: "NACK",
 }
 
-STATE_NAMES = {0: "IDLE", 1: "ACTIVE", 2: "SAFE", 3: "FAULT"}
-IDLE, ACTIVE, SAFE, FAULT = 0, 1, 2, 3
+class DeviceState(IntEnum):
+    """The device's state byte in STATUS and TELEMETRY (docs/protocol.md)."""
+    IDLE = 0
+    ACTIVE = 1
+    SAFE = 2
+    FAULT = 3
 
-FAULT_WATCHDOG, FAULT_JOINT_CLAMP, FAULT_RATE_CLAMP = 1 << 0, 1 << 1, 1 << 2
-FAULT_LINK, FAULT_OVER_TEMP, FAULT_TRACKING = 1 << 3, 1 << 4, 1 << 5
-FAULT_NAMES = {FAULT_WATCHDOG: "watchdog", FAULT_JOINT_CLAMP: "joint_clamp",
-               FAULT_RATE_CLAMP: "rate_clamp", FAULT_LINK: "link_errors",
-               FAULT_OVER_TEMP: "over_temperature", FAULT_TRACKING: "tracking_error"}
+
+class DeviceFault(IntFlag):
+    """The device's fault bits in STATUS and TELEMETRY (docs/protocol.md)."""
+    WATCHDOG = 1 << 0
+    JOINT_CLAMP = 1 << 1
+    RATE_CLAMP = 1 << 2
+    LINK_ERRORS = 1 << 3
+    OVER_TEMPERATURE = 1 << 4
+    TRACKING_ERROR = 1 << 5
+
+
+IDLE, ACTIVE, SAFE, FAULT = DeviceState.IDLE, DeviceState.ACTIVE, DeviceState.SAFE, DeviceState.FAULT
+STATE_NAMES = {s.value: s.name for s in DeviceState}
+FAULT_WATCHDOG, FAULT_JOINT_CLAMP, FAULT_RATE_CLAMP = DeviceFault.WATCHDOG, DeviceFault.JOINT_CLAMP, DeviceFault.RATE_CLAMP
+FAULT_LINK, FAULT_OVER_TEMP, FAULT_TRACKING = DeviceFault.LINK_ERRORS, DeviceFault.OVER_TEMPERATURE, DeviceFault.TRACKING_ERROR
+FAULT_NAMES = {f.value: f.name.lower() for f in DeviceFault}
+
+
+def state_name(state: int) -> str:
+    try:
+        return DeviceState(int(state)).name
+    except ValueError:
+        return f"unknown({state})"
+
+
+def fault_names(faults: int) -> list[str]:
+    return [f.name.lower() for f in DeviceFault if int(faults) & f]
 
 NACK_UNKNOWN_CMD, NACK_BAD_LENGTH, NACK_NOT_ENABLED, NACK_OUT_OF_RANGE, NACK_STALE_SEQ = 1, 2, 3, 4, 5
 NACK_NAMES = {1: "unknown command", 2: "bad length", 3: "not enabled / wrong state",

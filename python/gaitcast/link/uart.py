@@ -8,7 +8,10 @@ from collections import OrderedDict
 
 from gaitcast.errors import ConfigError
 from gaitcast.link import protocol as P
-from gaitcast.link.base import Link, LinkError, now_us, wrap_diff_us
+from gaitcast.link.base import Link, LinkError
+from gaitcast.clock import wire_diff_us, wire_us
+from dataclasses import replace
+import select
 
 # Targets whose TELEMETRY has not arrived are forgotten (and counted lost) after this many.
 _OUTSTANDING_MAX = 256
@@ -17,7 +20,7 @@ _OUTSTANDING_MAX = 256
 class UartLink(Link):
     def __init__(self, port: str, baud: int = 921600, timeout_s: float = 0.5) -> None:
         super().__init__()
-        import serial
+        import serial  # deferred: pyserial (UART links only)
 
         if baud <= 0:
             raise ConfigError(f"baud rate {baud} must be positive, e.g. uart:{port}@921600")
@@ -55,7 +58,7 @@ class UartLink(Link):
             raise LinkError(f"serial port {self.port} failed: {exc} (device disconnected?)") from None
         if not data:
             return
-        t = now_us()
+        t = wire_us()
         for cmd, payload in self._decoder.feed(data):
             try:
                 reply = P.parse_reply(cmd, payload, t)
@@ -74,7 +77,7 @@ class UartLink(Link):
                         self._outstanding.popitem(last=False)
                         self.stats.error("lost")
                     # One-way latency on a shared CLOCK_MONOTONIC: device receive - host send.
-                    lat = wrap_diff_us(reply.t_rx_us, sent)
+                    lat = wire_diff_us(reply.t_rx_us, sent)
                     self.stats.latencies_us.append(lat)
                     reply = _with_latency(reply, lat)
                 self._telemetry.append(reply)
@@ -96,7 +99,6 @@ class UartLink(Link):
         self._write(P.build_frame(cmd, payload))
         self.stats.sent += 1
         deadline = time.monotonic() + self.timeout_s
-        import select
         while True:
             self._pump()
             for i, (rcmd, reply) in enumerate(self._replies):
@@ -150,11 +152,11 @@ class UartLink(Link):
         best = None
         for _ in range(samples):
             token = int.from_bytes(os.urandom(4), "big")
-            t0 = now_us()
+            t0 = wire_us()
             pong = self._request(P.PING, struct.pack(">I", token), P.PONG)
-            t1 = now_us()
-            rtt = wrap_diff_us(t1, t0)
-            off = wrap_diff_us(pong.device_time_us, (t0 + rtt // 2) & 0xFFFFFFFF)
+            t1 = wire_us()
+            rtt = wire_diff_us(t1, t0)
+            off = wire_diff_us(pong.device_time_us, (t0 + rtt // 2) & 0xFFFFFFFF)
             if best is None or rtt < best[0]:
                 best = (rtt, off)
         return best[1]
@@ -163,7 +165,7 @@ class UartLink(Link):
     def send_target(self, angle_deg: float, velocity_dps: float = 0.0, t_emg_us: int | None = None,
                     flags: int = 0) -> int:
         seq = self.next_seq()
-        t = now_us()
+        t = wire_us()
         frame = P.build_frame(P.SET_TARGET, P.pack_target(
             seq, t if t_emg_us is None else t_emg_us, angle_deg, velocity_dps, flags))
         self._outstanding[seq] = t
@@ -195,5 +197,4 @@ def _older(a: int, b: int) -> bool:
 
 
 def _with_latency(t: P.Telemetry, lat: int) -> P.Telemetry:
-    from dataclasses import replace
     return replace(t, latency_us=lat)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import threading
 import time
+from pathlib import Path
 
 
 class _LoggingBus:
@@ -47,9 +48,8 @@ class _LoggingBus:
 
 def log_bus_traffic(link, path) -> None:
     """Wrap `link.bus` so its traffic goes to `path` in candump .log format."""
-    import can
+    import can  # deferred: python-can (CAN links only)
 
-    from pathlib import Path
 
     bus = getattr(link, "bus", None)
     if bus is None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from gaitcast.online.clock import unwrap32
+from gaitcast.clock import unwrap32
 
 
 def read_target_log(path) -> list[dict]:

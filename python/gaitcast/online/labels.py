@@ -6,6 +6,8 @@ import threading
 import numpy as np
 
 from gaitcast.errors import ConfigError, DataError
+from gaitcast.online.lsl_env import import_pylsl
+from gaitcast.online.sources.replay import load_recording
 
 
 class LslAngleLabels:
@@ -13,8 +15,6 @@ class LslAngleLabels:
     background and, called with the walk's EMG timestamps, interpolates the angle at them."""
 
     def __init__(self, name: str, timeout_s: float = 5.0, lsl_config=None):
-        from gaitcast.online.lsl_env import import_pylsl
-
         pylsl = import_pylsl(lsl_config)
         found = pylsl.resolve_byprop("name", name, 1, timeout_s)
         if not found:
@@ -53,8 +53,6 @@ class FileLabels:
     recording being streamed, e.g. a replay through LSL)."""
 
     def __init__(self, path: str, key: str | None = None):
-        from gaitcast.online.sources.replay import load_recording
-
         self.rec = load_recording(path, key)
 
     def __call__(self, first: int, n: int, stamps):

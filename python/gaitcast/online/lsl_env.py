@@ -43,7 +43,7 @@ def import_pylsl(cfg: str | os.PathLike | None = None):
     """Configure LSL (see `configure`) and import pylsl. Raises ConfigError when pylsl is missing."""
     configure(cfg)
     try:
-        import pylsl
+        import pylsl  # deferred: pylsl (lsl extra)
     except ImportError as exc:  # pragma: no cover - pylsl is a dev requirement
         raise ConfigError(f"LSL sources need pylsl ({exc}); install it with "
                           "`pip install 'gaitcast[lsl]'`") from exc

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaitcast.online.clock import now_us
+from gaitcast.clock import host_us
 from gaitcast.online.lsl_env import import_pylsl
 from gaitcast.online.sources.replay import ReplaySource
 
@@ -68,7 +68,7 @@ class LslReplay:
                             np.asarray(rec.angle[a_next:a_end], np.float32).reshape(-1, 1))
                         a_next = a_end
                 if progress is not None:
-                    progress(blk.end_index / rec.emg_fs, now_us())
+                    progress(blk.end_index / rec.emg_fs, host_us())
             if not loop:
                 break
         return self.pushed

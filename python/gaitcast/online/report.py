@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast.online.latency import STAGE_NAMES, latency_summary, send_jitter_ms, stage_ms
-from gaitcast.online.metrics import accuracy
+from gaitcast.metrics import accuracy
 from gaitcast.online.session_log import SessionLog, load_session
 
 STAGE_HELP = {
@@ -72,10 +72,10 @@ def _fmt(v, nd=2) -> str:
 
 
 def _figures(log: SessionLog, out: Path) -> dict[str, str]:
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (figures only)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (figures only)
 
     c = log.columns
     files = {}

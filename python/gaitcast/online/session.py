@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from gaitcast.online import policy as P
-from gaitcast.online.clock import now_us, unwrap32
+from gaitcast.clock import host_us, unwrap32
 from gaitcast.online.device_log import merge_device_log, read_target_log
 from gaitcast.online.steal_attribution import (StealSampler, attribute, attribution_summary, miss_intervals,
                                                session_steal)
@@ -159,7 +159,7 @@ class OnlineSession:
     def event(self, kind: str, t_us: int | None = None, **detail) -> None:
         self.counters[f"event_{kind}"] += 1
         with self._log_lock:
-            self.log.event(kind, t_us if t_us is not None else now_us(), state=self.state, **detail)
+            self.log.event(kind, t_us if t_us is not None else host_us(), state=self.state, **detail)
 
     def _true_at(self, t_s: float) -> float | None:
         if self._truth is None:
@@ -199,7 +199,7 @@ class OnlineSession:
 
     def _on_prediction(self, p) -> None:
         # Runs on the loop's thread with the GIL: the target goes out first, the row is built after.
-        t_ready = now_us()
+        t_ready = host_us()
         s = int(p["sample_index"])
         blocks = self._blocks
         while len(blocks) > 1 and blocks[0][0] <= s:
@@ -296,7 +296,7 @@ class OnlineSession:
         for r in replies:
             self._on_reply(r)
         self._check_link_errors()
-        now = now_us()
+        now = host_us()
         done = []
         with self._lock:
             for seq, row in list(self._pending.items()):
@@ -354,7 +354,7 @@ class OnlineSession:
                 self.event("status_probe_failed", error=str(exc))
             return
         if st is not None:
-            self._on_status(st, now_us())
+            self._on_status(st, host_us())
 
     def _on_status(self, st, t_us: int) -> None:
         self._last_reply_us = t_us
@@ -408,7 +408,7 @@ class OnlineSession:
         self._device_faults_seen = faults
         if state == 3:    # FAULT (over-temperature, tracking error): let the device cool down
             self._next_recovery_us = max(self._next_recovery_us,
-                                         now_us() + int(self.policy.fault_cooldown_s * 1e6))
+                                         host_us() + int(self.policy.fault_cooldown_s * 1e6))
         if state != 1:   # IDLE, SAFE or FAULT while the host thinks it is tracking
             with self._lock:
                 if self.state in (P.RUN, P.HOLD):
@@ -420,7 +420,7 @@ class OnlineSession:
     def _backoff(self, why: str) -> None:
         self._storms += 1
         wait = min(60.0, self.policy.storm_backoff_s * 2 ** (self._storms - 1))
-        self._next_recovery_us = now_us() + int(wait * 1e6)
+        self._next_recovery_us = host_us() + int(wait * 1e6)
         self.event("recovery_backoff", reason=why, wait_s=wait)
 
     def _enable(self, why: str) -> None:
@@ -452,14 +452,14 @@ class OnlineSession:
         with self._lock:
             self.state = P.RUN
             self._last_angle = None          # the device starts from its measured angle
-            self._last_sent_us = now_us()    # the hold clock starts at ENABLE
+            self._last_sent_us = host_us()    # the hold clock starts at ENABLE
             self._want_enable = False
-            self._last_reply_us = max(self._last_reply_us, now_us())
+            self._last_reply_us = max(self._last_reply_us, host_us())
         self.counters["enables"] += 1
         self.event("enabled", reason=why, **({"seed_deg": round(seed[0], 2), "seed_from": seed[1]}
                                              if seed is not None else {"seed_from": "none"}))
         if why != "session start":
-            now = now_us()
+            now = host_us()
             self._recoveries.append(now)
             while self._recoveries and self._recoveries[0] < now - self.policy.storm_window_s * 1e6:
                 self._recoveries.popleft()
@@ -496,7 +496,7 @@ class OnlineSession:
         """A held target whose TELEMETRY is taken as the joint's angle, not as a session row."""
         try:
             with self._lock:   # the telemetry thread matches the reply only once the seq is known
-                seq, _ = self.sink.send(angle, 0.0, now_us() & 0xFFFFFFFF, _HELD)
+                seq, _ = self.sink.send(angle, 0.0, host_us() & 0xFFFFFFFF, _HELD)
                 self._probe_seqs.add(int(seq))
             return True
         except Exception as exc:
@@ -533,7 +533,7 @@ class OnlineSession:
 
     def _send_hold(self, row: dict) -> None:
         angle = row["angle_deg"]
-        t = now_us() & 0xFFFFFFFF
+        t = host_us() & 0xFFFFFFFF
         row["_t_emg"] = t
         try:
             seq, t_w = self.sink.send(angle, 0.0, t, _HELD)
@@ -625,11 +625,11 @@ class OnlineSession:
         try:
             while not self._stop.is_set():
                 blk = self.source.read(timeout_s=0.02)
-                now = now_us()
+                now = host_us()
                 if blk is not None:
                     # Recorded before the push: the loop wakes on it and its sink looks it up.
                     t_data = self._data_time(blk)
-                    t_hand = now_us()
+                    t_hand = host_us()
                     self._blocks.append((blk.end_index, blk.t_arrival_us, t_hand, t_data))
                     acc = loop.push(blk.samples)
                     if acc < blk.samples.shape[0]:
@@ -665,8 +665,8 @@ class OnlineSession:
             self._disable_quietly()
             with self._lock:
                 self.state = P.SAFE
-            t_end = now_us() + int(self.policy.telemetry_wait_s * 1e6)
-            while now_us() < t_end:
+            t_end = host_us() + int(self.policy.telemetry_wait_s * 1e6)
+            while host_us() < t_end:
                 with self._lock:
                     if not self._pending:
                         break

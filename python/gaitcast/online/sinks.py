@@ -11,8 +11,10 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass
 
-from gaitcast.online.clock import now_us
+from gaitcast.clock import host_us, unwrap32
 from gaitcast.online.errors import SinkError
+from gaitcast.link import open_link
+from gaitcast.online.can_log import log_bus_traffic
 
 
 @dataclass
@@ -36,8 +38,6 @@ def _kind(obj) -> str:
 
 def _host_time(t32: int, now: int) -> int:
     """The link stamps replies with the host clock mod 2^32; unwrap against now (or use now)."""
-    from gaitcast.online.clock import unwrap32
-
     return unwrap32(int(t32), now) if t32 else now
 
 
@@ -52,11 +52,9 @@ class TargetSink:
         if link is not None:
             self.link = link
         else:
-            from gaitcast.link import open_link
 
             self.link = open_link(spec, **link_options)
         if can_log is not None and self.is_can:
-            from gaitcast.online.can_log import log_bus_traffic
 
             try:
                 log_bus_traffic(self.link, can_log)
@@ -113,16 +111,16 @@ class TargetSink:
         with self._lock:
             if self.link is None:
                 self._seq = (self._seq + 1) & 0xFFFF
-                return self._seq, now_us()
+                return self._seq, host_us()
             seq = self.link.send_target(angle_deg, velocity_dps, t_emg_us & 0xFFFFFFFF, flags)
-            return int(seq), now_us()
+            return int(seq), host_us()
 
     def poll(self) -> list[Reply]:
         if self.link is None:
             return []
         with self._lock:
             got = self.link.poll()
-        t = now_us()
+        t = host_us()
         return [Reply(_kind(o), _host_time(getattr(o, "t_host_rx_us", 0), t), o) for o in got or []]
 
     def fileno(self) -> int | None:

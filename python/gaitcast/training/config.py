@@ -10,7 +10,9 @@ import json
 import tomllib
 from pathlib import Path
 
+from gaitcast.data.windows import WindowSpec
 from gaitcast.errors import ConfigError
+from gaitcast.training.models import MODELS, Variant
 
 DEFAULTS_PATH = Path(__file__).with_name("defaults.toml")
 
@@ -97,8 +99,6 @@ def load_config(path=None, overrides: dict | None = None) -> dict:
 
 
 def validate(cfg: dict) -> None:
-    from gaitcast.training.models import MODELS, Variant
-
     if cfg["model"]["name"].lower() not in MODELS + ("baseline",):
         raise ConfigError(f"unknown model {cfg['model']['name']!r} (model.name); choose one of {', '.join(MODELS)}")
     Variant.parse(cfg["model"]["variant"])
@@ -138,3 +138,15 @@ def to_toml(cfg: dict) -> str:
         lines += [f"{k} = {val(v)}" for k, v in values.items()]
         lines.append("")
     return "\n".join(lines)
+
+
+def window_spec(cfg: dict) -> WindowSpec:
+    """The run's window, stride and horizon (seconds) from its config."""
+    d = cfg["data"]
+    return WindowSpec(float(d["window_s"]), float(d["stride_s"]), float(d["horizon_s"]))
+
+
+def model_name(cfg: dict) -> str:
+    """The network a config names; "baseline" is the paper's ST-CNN (the one place this alias lives)."""
+    n = cfg["model"]["name"].lower()
+    return "stcnn" if n == "baseline" else n

@@ -15,6 +15,10 @@ import json
 import numpy as np
 
 from gaitcast.evaluation.store import Store
+from gaitcast.data.labels import gait_labels
+from gaitcast.data.windows import window_starts
+from gaitcast.evaluation import cell
+from gaitcast.training.run import load_run, predict
 
 
 def convergence(store: Store) -> dict:
@@ -65,11 +69,6 @@ def circular_mae(pred, true) -> float:
 
 def timing_errors(store: Store, limit: int | None = None) -> dict:
     """{fold: {"model", "variant", "k", "start_mae", "end_mae", "n"}} for activation-filter units."""
-    from gaitcast.data.labels import gait_labels
-    from gaitcast.data.windows import window_starts
-    from gaitcast.evaluation import cell
-    from gaitcast.training.run import load_run, predict
-
     out = {}
     for d, cfg in store.done_units():
         if cfg["model"] != "proposed" or "C" not in cfg["variant"] or not (d / "work" / "timing.pt").exists():

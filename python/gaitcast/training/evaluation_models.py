@@ -18,11 +18,12 @@ import torch
 from gaitcast.evaluation.runner import WORKER_THREADS_ENV
 
 from gaitcast.errors import ConfigError
+from gaitcast.training.run import predict, train_pipeline
 
 
 def training_config(u: dict) -> dict:
     try:
-        from gaitcast.training.config import load_config, merge
+        from gaitcast.training.config import load_config, merge  # deferred: an optional import probed at run time
     except ImportError as exc:
         raise ConfigError(f"the torch models need gaitcast.training ({exc}); install the train extra "
                           "(pip install 'gaitcast[train]') or use --models ridge,mean") from exc
@@ -48,8 +49,6 @@ class TorchFitted:
         self.run = run
 
     def predict(self, rec, starts):
-        from gaitcast.training.run import predict
-
         out = predict(self.run, rec, starts)
         return {k: out.get(k) for k in ("angle", "pattern", "mu", "sigma")}
 
@@ -64,8 +63,6 @@ class TorchFitted:
 
 
 def fit(task):
-    from gaitcast.training.run import train_pipeline
-
     threads = os.environ.get(WORKER_THREADS_ENV)  # set by the grid's worker: bound intra-op threads
     if threads:
         torch.set_num_threads(int(threads))

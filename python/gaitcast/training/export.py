@@ -10,8 +10,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
-import shutil
 import tempfile
 from pathlib import Path
 
@@ -22,6 +20,17 @@ import torch.nn.functional as F
 from gaitcast.bundle.manifest import DEFAULT_QUALITY, DEFAULT_SAFETY, _random_windows, read_manifest, \
     real_windows, sha256_bytes, write_bundle
 from gaitcast.errors import BundleError, ConfigError
+from gaitcast.bundle.quantize import (
+    SCHEMES,
+    accuracy_cost,
+    check_kind,
+    quantize as quantize_bytes,
+    quantize_int8 as q,
+)
+from gaitcast.training.models.encoder import SLOPE
+from gaitcast.training.models.proposed import GaitModelExport
+import copy
+import warnings
 
 __all__ = ["DEFAULT_QUALITY", "DEFAULT_SAFETY", "read_manifest", "real_windows", "sha256_bytes", "write_bundle",
            "export_onnx", "export_models", "export_run", "onnx_vs_torch", "main_export_module", "torch_functions"]
@@ -37,7 +46,6 @@ class PhaseFromCircle:
     that outputs (B, 2) phases in [0, 1) (atan2 inside the traced graph)."""
 
     def __new__(cls, net):
-        import torch
 
         class _Wrap(torch.nn.Module):
             def __init__(self, inner):
@@ -59,10 +67,8 @@ def onnx_friendly(module):
     is re-expressed with ops the TorchScript exporter can trace (the training side's polyphase
     ConvPool uses unfold, which it cannot) and ONNX Runtime runs fast at batch 1: see
     `_PhaseWindowEncoder`. Same parameters; export_models checks ONNX against the original."""
-    import copy
-
     try:
-        from gaitcast.training.models.encoder import Encoder
+        from gaitcast.training.models.encoder import Encoder  # deferred: an optional import probed at run time
     except ImportError:  # no training side: nothing to re-express
         return module
 
@@ -86,10 +92,6 @@ def _phase_window_encoder(enc):
     constants. Measured against Conv -> MaxPool -> LeakyRelu -> BatchNormalization with ONNX Runtime
     1.32, one thread, 8 x 1200: 253 us instead of 314 us per encoder (docs/bundle.md, "Speed");
     the elementwise ops are arranged so no broadcast has a 16-wide inner span (ORT's slow path)."""
-    import torch
-    import torch.nn.functional as F
-
-    from gaitcast.training.models.encoder import SLOPE
 
     class _PhaseWindowEncoder(torch.nn.Module):
         def __init__(self):
@@ -145,10 +147,7 @@ def _phase_window_encoder(enc):
 def export_onnx(module, channels: int, length: int, output_names) -> bytes:
     """Trace `module` (eval mode) for a (1, C, L) float32 `window` to ONNX bytes: opset 17, weights
     inside the file, fixed shapes, onnx.checker clean."""
-    import warnings
-
-    import onnx
-    import torch
+    import onnx  # deferred: onnx (export and quantisation only)
 
     module = onnx_friendly(module.eval())
     x = torch.zeros(1, channels, length)
@@ -179,8 +178,7 @@ def export_onnx(module, channels: int, length: int, output_names) -> bytes:
 
 def onnx_vs_torch(module, onnx_bytes: bytes, windows: np.ndarray) -> float:
     """Largest |ONNX Runtime (Python) - torch| over all outputs for windows (N, C, L)."""
-    import onnxruntime as ort
-    import torch
+    import onnxruntime as ort  # deferred: onnxruntime's Python API (checks only; the runtime loads the library itself)
 
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
@@ -211,8 +209,6 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
     is gated first; the quantised one is an approximation of it, so its deviation from torch is
     measured and recorded, not gated, and with `accuracy_recording` (a Recording with the true angle
     at the bundle's channels and rate) so is its accuracy cost against float32 (RMSE, C++ runtime)."""
-    from gaitcast.bundle.quantize import SCHEMES, accuracy_cost, check_kind, quantize as quantize_bytes
-
     qkind = check_kind("int8" if int8 and quantize == "none" else quantize)
     if int8 and qkind != "int8":
         raise ConfigError(f"int8=True and quantize={quantize!r} ask for two schemes; pass one")
@@ -260,8 +256,6 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
 
 def quantize_int8(onnx_bytes: bytes) -> bytes:
     """Kept for callers of the first API: gaitcast.bundle.quantize.quantize_int8."""
-    from gaitcast.bundle.quantize import quantize_int8 as q
-
     return q(onnx_bytes)
 
 
@@ -269,7 +263,6 @@ def main_export_module(net):
     """The module traced as model.onnx for a trained network: the training side's GaitModelExport for
     Table I models (proposed, stcnn, adabn), an angle wrapper for the other baselines."""
     if any(hasattr(net, h) for h in ("pattern_head", "angle_head")):
-        from gaitcast.training.models.proposed import GaitModelExport
 
         return GaitModelExport(net).eval()
     return _angle_export(net)
@@ -277,7 +270,6 @@ def main_export_module(net):
 
 def _angle_export(net):
     """A baseline (LSTM, TCN, Transformer, ...) as model.onnx: window -> angle (1, 1) in degrees."""
-    import torch
 
     class _AngleExport(torch.nn.Module):
         def __init__(self, inner):
@@ -299,7 +291,7 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
     """Export a run folder written by gaitcast.training (`load_run`) to a bundle; see export_models.
     data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check."""
     try:
-        from gaitcast.training.run import load_run
+        from gaitcast.training.run import load_run  # deferred: an optional import probed at run time
     except ImportError as e:
         raise BundleError(f"cannot read trained runs: {e} (install gaitcast with the 'train' extra: torch)") from e
 

@@ -127,7 +127,7 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
     writer = None
     if tensorboard_dir is not None:
         try:  # optional: only when the tensorboard package is installed
-            from torch.utils.tensorboard import SummaryWriter
+            from torch.utils.tensorboard import SummaryWriter  # deferred: torch (train extra)
 
             writer = SummaryWriter(str(tensorboard_dir))
         except ImportError:

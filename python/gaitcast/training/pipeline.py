@@ -14,16 +14,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitcast.errors import DataError
+from gaitcast import dsp
+from gaitcast.data.labels import GaitLabels, angle_on_emg_timeline, gait_labels
+from gaitcast.data.masks import cycle_bins, detect_activation
+from gaitcast.data.recording import Recording
+from gaitcast.data.windows import make_windows, window_view
+from gaitcast.training.config import window_spec
+import warnings
 
 SETTLE_S = 0.5  # filter start-up transient left out of the statistics (as gaitcast.dsp.calibrate)
 
 
 def chain_design(cfg: dict, fs: float):
-    from gaitcast import dsp
-
     d = cfg["data"]
     notch = float(d["notch_hz"]) or None
-    import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the upper-edge clamp is recorded in design.notes
@@ -48,8 +52,6 @@ def check_compatible(recordings) -> tuple[tuple[str, ...], float]:
 
 def head(rec, fraction: float):
     """The first `fraction` of a recording as its own Recording (a target's calibration part)."""
-    from gaitcast.data.recording import Recording
-
     n = int(round(rec.emg.shape[0] * fraction))
     m = int(round(rec.angle.size * fraction))
     return Recording(rec.emg[:n], rec.emg_fs, rec.angle[:m], rec.angle_fs, rec.channels, rec.subject,
@@ -71,16 +73,12 @@ class Prepared:
 def prepare(rec, design, require_cycles: bool = True, angle_only_ok: bool = False) -> Prepared:
     """`angle_only_ok`: a recording without a complete gait cycle (a short calibration part) gets
     angle-only labels instead of an error: the angle where it is known, G/mu/sigma/phase NaN."""
-    from gaitcast import dsp
-
     lab = prepare_labels(rec, angle_only_ok) if require_cycles else None
     return Prepared(rec.key, rec.subject, dsp.preprocess(rec.emg, design), lab)
 
 
 def prepare_labels(rec, angle_only_ok: bool = False):
     """The labels `prepare` gives a recording, without its EMG preprocessing."""
-    from gaitcast.data.labels import gait_labels
-
     try:
         return gait_labels(rec)
     except DataError:
@@ -92,8 +90,6 @@ def prepare_labels(rec, angle_only_ok: bool = False):
 def angle_only_labels(rec):
     """GaitLabels of a recording holding no complete gait cycle: the angle on the EMG timeline, valid
     where it is finite; pattern, mu, sigma and phase are undefined (NaN) and there are no cycles."""
-    from gaitcast.data.labels import GaitLabels, angle_on_emg_timeline
-
     angle = angle_on_emg_timeline(rec)
     nan = np.full(angle.size, np.nan)
     return GaitLabels(angle, nan, nan.copy(), nan.copy(), nan.copy(), np.isfinite(angle), np.zeros(0, np.int64))
@@ -134,8 +130,6 @@ def pooled_stats(stats: dict) -> tuple[np.ndarray, np.ndarray]:
 
 def subject_masks(items: list[Prepared], fs: float, threshold: str, bins: int) -> dict[str, np.ndarray]:
     """Per-subject principal activation masks (bins, C) from the given (learning) recordings."""
-    from gaitcast.data.masks import cycle_bins, detect_activation
-
     parts: dict[str, list] = {}
     for it in items:
         if not has_cycles(it):  # no complete cycle: nothing to bin (the subject may get no mask)
@@ -151,8 +145,6 @@ def subject_masks(items: list[Prepared], fs: float, threshold: str, bins: int) -
 
 def normalise(it: Prepared, rec, mean, std, design) -> None:
     """z-scored EMG from the C++ chain run with the statistics (the runtime's exact code path)."""
-    from gaitcast import dsp
-
     it.z = dsp.preprocess(rec.emg, design, mean, std)
 
 
@@ -180,7 +172,6 @@ class WindowSet:
     Arrays are (N,): rec (which recording), start (sample), subject (index into `subjects`),
     pattern, mu, sigma, angle (at the label sample), phase_start, phase_end (true phases).
     """
-
     views: list                    # per recording: (n - L + 1, C, L) read-only window view
     rec: np.ndarray
     start: np.ndarray
@@ -227,8 +218,6 @@ class WindowSet:
 def build_windowset(items: list[Prepared], spec, fs: float, subjects: list[str], which: str = "all",
                     val_fraction: float = 0.0, cap: int = 0) -> WindowSet:
     """Windows of prepared, normalised recordings. `which`: 'all', 'train' or 'val' part in time."""
-    from gaitcast.data.windows import make_windows
-
     L, _, H = spec.samples(fs)
     cols = {k: [] for k in ("rec", "start", "subject", "pattern", "mu", "sigma", "angle", "ps", "pe")}
     views, keys = [], []
@@ -265,9 +254,8 @@ def dataset_windowset(ds, cfg: dict, which: str = "all", val_fraction: float = 0
     """Every recording of `ds` prepared and normalised with its own subject's statistics, as one
     WindowSet, plus the (subjects, bins, C) mask tensor in `ds.subjects()` order. For benchmarks and
     tests that need real windows without the train/calibration split of `run.train_pipeline`."""
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast.training.run import _spec
 
     fs = ds[0].emg_fs
     design = chain_design(cfg, fs)
@@ -277,16 +265,15 @@ def dataset_windowset(ds, cfg: dict, which: str = "all", val_fraction: float = 0
     for it, r in zip(items, ds):
         normalise(it, r, *stats[r.subject], design)
     subjects = ds.subjects()
-    ws = build_windowset(items, _spec(cfg), fs, subjects, which, val_fraction, cap)
+    ws = build_windowset(items, window_spec(cfg), fs, subjects, which, val_fraction, cap)
     return ws, torch.from_numpy(np.stack([masks[s] for s in subjects]).astype(np.float32))
 
 
 def unlabelled_batches(items: list[Prepared], spec, fs: float, batch: int):
     """A callable giving, on each call, every stride window of the normalised `items` as (B, C, L)
     float32 tensors: the label sample need not exist (AdaBN's statistics need no labels)."""
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast.data.windows import window_view
 
     L, S, _ = spec.samples(fs)
 
@@ -303,7 +290,7 @@ def unlabelled_batches(items: list[Prepared], spec, fs: float, batch: int):
 
 def windowset_batches(ws: WindowSet, batch: int):
     """A callable giving every window of `ws` as (B, C, L) float32 tensors, in order."""
-    import torch
+    import torch  # deferred: torch (train extra)
 
     def gen():
         for i in range(0, len(ws), batch):

@@ -24,6 +24,20 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast.errors import BundleError, ConfigError, DataError
+from gaitcast import dsp
+from gaitcast.data.windows import WindowSpec, window_starts, window_view
+from gaitcast.dsp import ChainDesign
+from gaitcast.evaluation.protocols import slice_recording
+from gaitcast.training import pipeline as P
+from gaitcast.training.config import load_config, model_name, to_toml, validate, window_spec
+from gaitcast.training.masking import activation_filter, mask_slices
+from gaitcast.training.models import Variant, build_model
+from gaitcast.training.models.adabn import adapt_batchnorm
+from gaitcast.training.models.proposed import GaitModelExport
+from gaitcast.training.models.timing import TimingExport, TimingPredictor
+from gaitcast.training.pipeline import head, pooled_stats
+from gaitcast.training.steps import SOURCE_BN_WINDOWS, epoch_batches, train_main, train_timing
+import gaitcast
 
 RUN_SCHEMA = 1
 RUN_MASK_KEY = "__run__"
@@ -60,8 +74,6 @@ class TrainedRun:
         return self.stats_for(self.target)[1]
 
     def stats_for(self, subject):
-        from gaitcast.training.pipeline import pooled_stats
-
         if subject is not None and subject in self.stats:
             return self.stats[subject]
         return pooled_stats(self.stats)
@@ -79,23 +91,8 @@ class TrainedRun:
 
     def export_modules(self):
         """(timing module or None, main module) with the exporter's exact outputs (see models)."""
-        from gaitcast.training.models.proposed import GaitModelExport
-        from gaitcast.training.models.timing import TimingExport
-
         return (TimingExport(self.timing).eval() if self.timing is not None else None,
                 GaitModelExport(self.model).eval())
-
-
-def _spec(cfg):
-    from gaitcast.data.windows import WindowSpec
-
-    d = cfg["data"]
-    return WindowSpec(float(d["window_s"]), float(d["stride_s"]), float(d["horizon_s"]))
-
-
-def _model_name(cfg) -> str:
-    n = cfg["model"]["name"].lower()
-    return "stcnn" if n == "baseline" else n
 
 
 def split_target(dataset, target: str, cfg: dict):
@@ -103,8 +100,6 @@ def split_target(dataset, target: str, cfg: dict):
     one recording: its first `finetune.calib_fraction` calibrates; the test part starts one window +
     horizon after it (no test window holds a calibration sample, no calibration label lies in a test
     window), as the evaluation's one-recording protocol."""
-    from gaitcast.training.pipeline import head
-
     subjects = dataset.subjects()
     if target not in subjects:
         raise DataError(f"target subject {target!r} is not in the data; subjects: {subjects}")
@@ -118,11 +113,10 @@ def split_target(dataset, target: str, cfg: dict):
         frac = float(f["calib_fraction"])
         if not 0 < frac < 1:
             raise ConfigError(f"finetune.calib_fraction must be in (0, 1), got {frac}")
-        from gaitcast.evaluation.protocols import slice_recording
 
         rec = tgt[0]
         calib = head(rec, frac)
-        L, _, H = _spec(cfg).samples(rec.emg_fs)
+        L, _, H = window_spec(cfg).samples(rec.emg_fs)
         start = calib.emg.shape[0] + L + H
         if start + L + H > rec.emg.shape[0]:
             raise DataError(f"target {target}: after its calibration part ({frac:g} of the recording) and a "
@@ -140,13 +134,8 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
     """Steps 1-3 on recordings: `train_recordings` (several subjects) for steps 1-2, the target's
     `calib_recordings` (one subject; may be empty) for step 3 and for its stats and mask.
     `target_mask` (bins, C) overrides the run's mask when the target brought no calibration data."""
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast.training import pipeline as P
-    from gaitcast.training.config import load_config, validate
-    from gaitcast.training.models import build_model
-    from gaitcast.training.models.adabn import adapt_batchnorm
-    from gaitcast.training.steps import train_main, train_timing
 
     cfg = config if config is not None else load_config()
     validate(cfg)
@@ -164,14 +153,13 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
     threads = int(cfg["optim"]["threads"])
     if threads > 0:
         torch.set_num_threads(threads)
-    spec = _spec(cfg)
+    spec = window_spec(cfg)
     L = spec.samples(fs)[0]
     design = P.chain_design(cfg, fs)
     d = cfg["data"]
     out = Path(out) if out is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        from gaitcast.training.config import to_toml
 
         (out / "config.toml").write_text(to_toml(cfg))
 
@@ -207,7 +195,7 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
         raise DataError(f"only {len(train_ws)} training window(s) with labels: recordings are too short for "
                         f"{spec.window_s:g} s windows plus the validation split; use longer recordings or "
                         "lower data.val_fraction")
-    name = _model_name(cfg)
+    name = model_name(cfg)
     torch.manual_seed(int(cfg["optim"]["seed"]))
     model = build_model(name, len(channels), L, cfg["model"]["variant"])
     steps: dict = {}
@@ -230,7 +218,6 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
                                     progress, "main", log, source_bn=name == "adabn",
                                     angle_scaler=angle_scaler), len(train_ws), bs)
     if name == "adabn":
-        from gaitcast.training.steps import SOURCE_BN_WINDOWS
 
         steps["main"]["bn_statistics"] = (f"exact, over {min(len(train_ws), SOURCE_BN_WINDOWS)} of the "
                                           f"{len(train_ws)} training windows")
@@ -255,8 +242,6 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
 
 
 def _res(r, n_windows: int, batch_size: int) -> dict:
-    from gaitcast.training.steps import epoch_batches
-
     per_epoch = len(epoch_batches(n_windows, batch_size, None, False))
     return {"best_val": r.best_val, "best_epoch": r.best_epoch + 1, "epochs_run": r.epochs_run,
             "stopped_early": r.stopped_early, "windows": n_windows,
@@ -272,8 +257,6 @@ def _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler, ang
     two labelled windows, or fewer complete gait cycles than `finetune.min_cycles`, step 3 is skipped
     (recorded), the offline model kept: fine-tuning on part of one cycle made nearly every model
     worse on the rest of the recording (docs/model.md, "Calibration without a complete gait cycle")."""
-    from gaitcast.training import pipeline as P
-    from gaitcast.training.steps import train_main
 
     cycles = sum(it.labels.n_cycles for it in ca_items if it.labels is not None)
     need = int(cfg["finetune"]["min_cycles"])
@@ -322,10 +305,8 @@ def fingerprint(recordings) -> str:
 
 
 def save_run(run: TrainedRun, out, data_fingerprint: str = "") -> None:
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    import gaitcast
-    from gaitcast.training.config import to_toml
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -344,7 +325,7 @@ def save_run(run: TrainedRun, out, data_fingerprint: str = "") -> None:
         "channels": list(run.channels), "fs": run.fs,
         "window": {"window_s": run.spec.window_s, "stride_s": run.spec.stride_s, "horizon_s": run.spec.horizon_s,
                    "length": L, "stride": S, "horizon": H},
-        "model": {"name": _model_name(run.config), "variant": str(run.config["model"]["variant"]),
+        "model": {"name": model_name(run.config), "variant": str(run.config["model"]["variant"]),
                   "decouple": bool(getattr(run.model, "decouple", False)),
                   "predict_activation": bool(getattr(run.model, "predict_activation", False)),
                   "activation_filter": run.uses_filter,
@@ -363,13 +344,8 @@ def save_run(run: TrainedRun, out, data_fingerprint: str = "") -> None:
 
 def load_run(path) -> TrainedRun:
     """Everything a later step needs from a finished run folder (models in eval mode)."""
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast.data.windows import WindowSpec
-    from gaitcast.dsp import ChainDesign
-    from gaitcast.training.config import load_config
-    from gaitcast.training.models import build_model
-    from gaitcast.training.models.timing import TimingPredictor
 
     p = Path(path)
     need = ["run.json", "config.toml", "model.pt", "filter.json", "masks.npz"]
@@ -409,11 +385,8 @@ def predict(run: TrainedRun, recording, starts=None, subject=None, batch: int = 
     windows fully inside the recording). Stats and mask: the recording's subject's from the run (or
     `subject`'s), else the run's own. Returns arrays (N,): starts, label_index, angle, and for
     decoupled models pattern, mu, sigma; phase_start, phase_end when the timing predictor is used."""
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast import dsp
-    from gaitcast.data.windows import window_starts, window_view
-    from gaitcast.training.masking import activation_filter, mask_slices
 
     if tuple(recording.channels) != tuple(run.channels):
         raise DataError(f"recording {recording.key} has channels {list(recording.channels)}; the model was "
@@ -455,23 +428,16 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
     """What `train_pipeline` would do, without preprocessing or training: subjects, recordings,
     windows per step (the same labels, validation split and `data.max_windows` cap), batches per
     epoch, epochs and optimizer steps at most. Cheap (labels only), for `gaitcast train --dry-run`."""
-    from gaitcast.training import pipeline as P
-    from gaitcast.training.config import load_config, validate
-    from gaitcast.training.models import Variant
-    from gaitcast.training.steps import epoch_batches
-
     cfg = config if config is not None else load_config()
     validate(cfg)
     train_recordings, calib_recordings = list(train_recordings), list(calib_recordings or ())
     channels, fs = P.check_compatible(train_recordings + calib_recordings)
-    spec = _spec(cfg)
+    spec = window_spec(cfg)
     L, _, H = spec.samples(fs)
     d = cfg["data"]
     vf, cap = float(d["val_fraction"]), int(d["max_windows"])
 
     def count(recs, which, frac, angle_only_ok=False):
-        from gaitcast.data.windows import window_starts
-
         n = 0
         for r in recs:
             lab = P.prepare_labels(r, angle_only_ok)
@@ -482,7 +448,7 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
             n += P.thin(np.arange(st.size), cap).size
         return n
 
-    name = _model_name(cfg)
+    name = model_name(cfg)
     bs = int(cfg["optim"]["batch_size"])
     n_tr, n_va = count(train_recordings, "train", vf), count(train_recordings, "val", vf)
     uses_c = name == "proposed" and Variant.parse(cfg["model"]["variant"]).C

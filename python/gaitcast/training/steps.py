@@ -20,6 +20,8 @@ import torch.nn.functional as F
 from gaitcast.training.loop import StepSpec, fit
 from gaitcast.training.masking import activation_filter, mask_slices
 from gaitcast.training.models.timing import TimingPredictor, phases_to_circle
+from gaitcast.training.models.adabn import adapt_batchnorm
+from gaitcast.training.pipeline import thin, windowset_batches
 
 EVAL_BATCH = 256
 SOURCE_BN_WINDOWS = 8192  # AdaBN's source statistics: 8192 windows x C x T rows per BN feature
@@ -45,7 +47,6 @@ def epoch_batches(n: int, batch_size: int, rng, shuffle: bool = True):
 
 class Batcher:
     """Turns flat window indices of a WindowSet into model inputs and targets (torch tensors)."""
-
     def __init__(self, ws, masks_t=None, decouple=True, scaler=None, use_filter=False, predict_mask=False,
                  perturb: float = 0.0, phases=None, angle_only: bool = False):
         self.ws, self.masks_t, self.decouple = ws, masks_t, decouple
@@ -226,8 +227,6 @@ def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path 
     else:  # calibration too short to hold out windows: select on the training loss
         val = lambda m: mean_loss(m, loss_fn, tb, min(len(train_ws), 1024))  # noqa: E731
     if source_bn:
-        from gaitcast.training.models.adabn import adapt_batchnorm
-        from gaitcast.training.pipeline import thin, windowset_batches
 
         # an evenly spaced SOURCE_BN_WINDOWS of them bound the cost on large sets (rows = B*C*T each)
         src_ws = train_ws.subset(thin(np.arange(len(train_ws)), SOURCE_BN_WINDOWS))

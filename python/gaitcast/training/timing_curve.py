@@ -13,6 +13,10 @@ import argparse
 import time
 
 import numpy as np
+from gaitcast.data import load_dataset
+from gaitcast.training import pipeline as P, steps as St
+from gaitcast.training.config import load_config
+from gaitcast.training.loop import fit
 
 
 def circular_error(p, t) -> np.ndarray:
@@ -20,11 +24,8 @@ def circular_error(p, t) -> np.ndarray:
 
 
 def curve(ds, test: str, max_windows: int, epochs: int, batch_size: int = 512, threads: int = 1) -> list[dict]:
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast.training import pipeline as P
-    from gaitcast.training import steps as St
-    from gaitcast.training.config import load_config
 
     cfg = load_config(overrides={"data": {"max_windows": max_windows}, "timing": {"epochs": epochs, "patience": 0},
                                  "optim": {"batch_size": batch_size, "threads": threads}})
@@ -51,7 +52,6 @@ def curve(ds, test: str, max_windows: int, epochs: int, batch_size: int = 512, t
 
     torch.manual_seed(int(cfg["optim"]["seed"]))
     model = St.TimingPredictor(tr.channels, tr.length)
-    from gaitcast.training.loop import fit
 
     fit(model, St.step_spec(cfg, "timing"), lambda rng: St.epoch_batches(len(tr), batch_size, rng),
         St._TimingBatcher(tr), val, St.timing_loss, progress=False)
@@ -67,7 +67,6 @@ def main(argv=None) -> int:
     ap.add_argument("--batch-size", type=int, default=512)
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
-    from gaitcast.data import load_dataset
 
     rows = curve(load_dataset(a.data), a.test, a.max_windows, a.epochs, a.batch_size, a.threads)
     print(f"training windows {rows[0]['train_windows']}, test windows {rows[0]['test_windows']}, "

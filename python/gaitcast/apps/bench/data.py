@@ -10,6 +10,10 @@ from __future__ import annotations
 import time
 
 from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
+from gaitcast.data import detect_activation, gait_labels, principal_mask
+from gaitcast.data.learnability import ridge_r2
+from gaitcast.data.masks import rectified
+from gaitcast.data.synth import generate
 
 
 def register(sub) -> None:
@@ -29,10 +33,6 @@ def _best(fn, repeat: int) -> float:
 
 
 def _run(args) -> int:
-    from gaitcast.data import detect_activation, gait_labels, principal_mask
-    from gaitcast.data.masks import rectified
-    from gaitcast.data.synth import generate
-
     pin_one_core()
     rec = generate(subjects=1, speeds=(3.0,), trials=1, duration_s=180.0, seed=0)[0]
 
@@ -48,7 +48,6 @@ def _run(args) -> int:
     fig = {"mask_3min_8ch_1200hz_s": round(t_mask, 4), "mask_goal_s": 1.0, "mask_ratio": round(1.0 / t_mask, 2),
            "synth_x_realtime": round(speed, 1), "synth_goal_x": 50.0, "synth_ratio": round(speed / 50.0, 2),
            "cores": 1}
-    from gaitcast.data.learnability import ridge_r2
 
     small = generate(subjects=3, speeds=(3.0,), trials=2, duration_s=20, seed=0)
     r2 = [ridge_r2(*small.select(subjects=[s]).recordings) for s in small.subjects()]

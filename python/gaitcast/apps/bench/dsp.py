@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
+from gaitcast import dsp
 
 
 def register(sub) -> None:
@@ -33,9 +34,8 @@ def _best(fn, repeats):
 
 
 def measure(channels=8, fs=1200.0, seconds=60.0, hop=60, repeats=5) -> dict:
-    from scipy import signal
+    from scipy import signal  # deferred: scipy (filter design only; a board runs stored coefficients)
 
-    from gaitcast import dsp
 
     design = dsp.design_chain(fs)
     n = int(seconds * fs)

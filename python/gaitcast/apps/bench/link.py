@@ -15,6 +15,11 @@ import time
 from pathlib import Path
 
 from gaitcast.apps.bench._common import add_json_arg, write_json
+from gaitcast.errors import ConfigError, GaitcastError
+from gaitcast.link import wire_us, open_link
+from gaitcast_sim.cli import set_realtime
+from gaitcast_sim.logs import TargetLog
+from gaitcast_sim.simulator import SpawnedSimulator
 
 GOAL_P99_MS = 1.0
 
@@ -49,11 +54,6 @@ def _split_cores() -> tuple[set[int] | None, set[int] | None]:
 
 
 def _case(name: str, n: int, period_s: float, workdir: Path, realtime: bool = False) -> dict:
-    from gaitcast_sim.logs import TargetLog
-    from gaitcast_sim.simulator import SpawnedSimulator
-    from gaitcast.errors import GaitcastError
-    from gaitcast.link import now_us, open_link
-
     link_path, log = str(workdir / f"{name}.pty"), workdir / f"{name}.csv"
     if name.startswith("uart"):
         args = ["uart", "--pty-link", link_path, "--target-log", str(log)]
@@ -76,7 +76,7 @@ def _case(name: str, n: int, period_s: float, workdir: Path, realtime: bool = Fa
             sends, telemetry = [], []
             next_t = time.monotonic()
             for _ in range(n):
-                sends.append(now_us())
+                sends.append(wire_us())
                 link.send_target(30.0)
                 telemetry += link.poll()
                 next_t += period_s
@@ -106,8 +106,6 @@ def _case(name: str, n: int, period_s: float, workdir: Path, realtime: bool = Fa
 
 
 def run(args) -> int:
-    from gaitcast.errors import ConfigError
-
     if args.n < 10:
         raise ConfigError(f"--n {args.n}: give at least 10 targets per case")
     if args.period_ms <= 0:
@@ -125,7 +123,6 @@ def run(args) -> int:
     print(f"{'case':12s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}   apply p99 ms")
     figures["realtime"] = False
     if args.realtime:
-        from gaitcast_sim.cli import set_realtime
         msg = set_realtime()
         figures["realtime"] = msg.startswith("real-time")
         print(f"host: {msg}")

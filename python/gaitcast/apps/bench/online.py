@@ -19,6 +19,17 @@ import time
 from pathlib import Path
 
 from gaitcast.apps.bench._common import add_json_arg, write_json
+from gaitcast.apps.simulator import SimOptions, SimulatorProcess
+from gaitcast.data.synth import generate
+from gaitcast.errors import ConfigError, GaitcastError
+from gaitcast.online.keep_awake import KeepAwake
+from gaitcast.online.report import json_clean, write_report
+from gaitcast.online.session import OnlineSession
+from gaitcast.online.sinks import TargetSink
+from gaitcast.online.sources import ReplaySource, load_recording
+from gaitcast.online.steal_attribution import steal_note
+from gaitcast.runtime import Runtime
+import numpy as np
 
 GOAL_P99_MS = 5.0
 GOAL_LEAD_MS = 40.0
@@ -42,8 +53,6 @@ def register(sub) -> None:
 
 
 def _check(args):
-    from gaitcast.errors import ConfigError
-
     if args.link not in LINKS:
         raise ConfigError(f"--link {args.link!r}: use uart or can")
     if not (args.duration > 0 and math.isfinite(args.duration)):
@@ -62,13 +71,9 @@ def _check(args):
 
 def _recording(rt, args, seconds: float):
     """The replayed recording: --data's, or a synthetic one with the bundle's channels and rate."""
-    from gaitcast.errors import ConfigError, GaitcastError
-
     if args.data:
-        from gaitcast.online.sources import load_recording
 
         return load_recording(args.data, args.recording), "data"
-    from gaitcast.data.synth import generate
 
     try:
         ds = generate(subjects=1, speeds=(3.0,), trials=1, duration_s=max(5.0, seconds), seed=7,
@@ -81,10 +86,6 @@ def _recording(rt, args, seconds: float):
 
 def _reference_hops(bundle, emg, hops: int, cpu) -> dict:
     """The bare hop, back to back on the loop's CPU: p50/p99/max of the runtime's total_ns."""
-    import numpy as np
-
-    from gaitcast.runtime import Runtime
-
     rt = Runtime(bundle)
     L, S = int(rt.window_length), int(rt.stride)
     old = None
@@ -97,7 +98,7 @@ def _reference_hops(bundle, emg, hops: int, cpu) -> dict:
     try:
         n = emg.shape[0]
         if n < L + 2 * S:
-            from gaitcast.errors import ConfigError
+            from gaitcast.errors import ConfigError  # deferred: an optional import probed at run time
             raise ConfigError(f"the recording has {n} samples, fewer than one window + 2 strides ({L + 2 * S})")
         rt.process(emg[:L + 4 * S])                       # warm-up (first inferences allocate)
         ns, pos = [], L + 4 * S
@@ -122,12 +123,6 @@ def _machine(label: str) -> dict:
 
 
 def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
-    from gaitcast.online.keep_awake import KeepAwake
-    from gaitcast.online.session import OnlineSession
-    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
-    from gaitcast.online.sinks import TargetSink
-    from gaitcast.online.sources import ReplaySource
-
     sim = SimulatorProcess(folder / "device", SimOptions(link=args.link))   # the demo's simulator
     sink = None
     awake = KeepAwake().start() if args.keep_cpus_awake else None
@@ -170,7 +165,6 @@ def _report(fig: dict, s: dict, print_fn=print) -> None:
              f"held {s['targets_held']}, stale {s['stale']} ({s['end_reason']})")
     print_fn(f"lead time (horizon {s['horizon_ms']:g} ms - total): p50 {_fmt(s['lead_time_ms'], 2)} ms, "
              f"at p99 {_fmt(s['lead_time_p99_ms'], 2)} ms, worst {_fmt(s['lead_time_min_ms'], 2)} ms")
-    from gaitcast.online.steal_attribution import steal_note
 
     print_fn(f"missed deadlines {s['missed_deadlines']}{steal_note(s)}")
     for m in ((s.get("steal_attribution") or {}).get("misses") or [])[:10]:
@@ -198,10 +192,6 @@ def _report(fig: dict, s: dict, print_fn=print) -> None:
 
 
 def run(args) -> int:
-    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
-    from gaitcast.online.report import json_clean, write_report
-    from gaitcast.runtime import Runtime
-
     _check(args)
     rt = Runtime(args.bundle)
     # A margin past the duration: the window before the first target and the session's start.

@@ -12,6 +12,17 @@ import time
 from pathlib import Path
 
 from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
+from gaitcast import dsp
+from gaitcast.bundle.quantize import pooled_accuracy_cost, weight_bytes
+from gaitcast.data.loaders import load_dataset, pick_recording
+from gaitcast.data.masks import activation_filter, mask_slice
+from gaitcast.errors import ConfigError
+from gaitcast.predict import recording_for_bundle, runtime_predict
+from gaitcast.runtime import Runtime
+import json
+import numpy as np
+import os
+import tempfile
 
 STAGES = ("filter", "timing", "masking", "model", "safety", "total")
 
@@ -37,20 +48,16 @@ def register(sub) -> None:
 
 
 def _pct(a, q):
-    import numpy as np
-
     return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
 
 
 def _make_bundle(tmp, C: int, fs: float, raw, quantize: str = "none"):
-    import numpy as np
-    import torch
+    from gaitcast.training.export import export_models  # deferred: torch (train extra)
+    from gaitcast.training.models import build_model  # deferred: torch (train extra)
+    from gaitcast.training.models.proposed import GaitModelExport  # deferred: torch (train extra)
+    from gaitcast.training.models.timing import TimingExport, TimingPredictor  # deferred: torch (train extra)
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast import dsp
-    from gaitcast.training.export import export_models
-    from gaitcast.training.models import build_model
-    from gaitcast.training.models.proposed import GaitModelExport
-    from gaitcast.training.models.timing import TimingExport, TimingPredictor
 
     torch.manual_seed(0)
     L, S = int(round(fs)), int(round(0.05 * fs))
@@ -70,10 +77,8 @@ def _make_bundle(tmp, C: int, fs: float, raw, quantize: str = "none"):
 
 
 def _raw(C: int, fs: float, seconds: float = 30.0):
-    import numpy as np
-
     try:
-        from gaitcast.data.synth import generate
+        from gaitcast.data.synth import generate  # deferred: an optional import probed at run time
 
         ds = generate(subjects=1, speeds=(3.0,), trials=1, duration_s=seconds, emg_fs=fs, seed=0,
                       channels=("RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL")[:C])
@@ -87,8 +92,6 @@ def stream_read_gbps(nbytes: int, seconds: float = 0.4) -> float:
     """Memory-bandwidth reference: one core reading a float32 buffer of `nbytes` (the bundle's
     weights) over and over (numpy's SIMD max: one pass, nothing written), median pass, GB/s. Same
     size as the weights, so it streams from the same cache level or memory as a hop does."""
-    import numpy as np
-
     a = np.random.default_rng(0).standard_normal(max(nbytes // 4, 1024)).astype(np.float32)
     a.max()
     ts, end = [], time.perf_counter() + seconds
@@ -100,19 +103,12 @@ def stream_read_gbps(nbytes: int, seconds: float = 0.4) -> float:
 
 
 def _weights(bundle) -> int:
-    from gaitcast.bundle.quantize import weight_bytes
-
     return sum(weight_bytes(f) for f in (Path(bundle) / "timing.onnx", Path(bundle) / "model.onnx") if f.is_file())
 
 
 def _python_hops(man, raw, run_timing, run_model, hops: int):
     """The hop pipeline in Python around the given model calls: preprocess the stride's samples
     (the C++ chain), window copy, timing, mask slice + filter (numpy), model, angle + clamp."""
-    import numpy as np
-
-    from gaitcast import dsp
-    from gaitcast.data.masks import activation_filter, mask_slice
-
     C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
     pre = dsp.Preprocessor(dsp.ChainDesign.from_dict(man["filter"]), C, man["calibration"]["mean"],
                            man["calibration"]["std"])
@@ -142,10 +138,6 @@ def _python_hops(man, raw, run_timing, run_model, hops: int):
 
 def _cpp_hops(bundle, raw, hops: int):
     """C++ runtime fed one stride per call, like the loop; stage times are measured inside C++."""
-    import numpy as np
-
-    from gaitcast.runtime import Runtime
-
     rt = Runtime(bundle)
     L, S = rt.window_length, rt.stride
     rt.process(raw[:L + 10 * S])  # warm-up: first window + 10 hops
@@ -163,15 +155,8 @@ def _cpp_hops(bundle, raw, hops: int):
 
 
 def run(args) -> int:
-    import json
-    import os
-    import tempfile
-    from pathlib import Path
-
-    import numpy as np
-
-    import gaitcast  # noqa: F401  (telemetry off before onnxruntime loads)
-    from gaitcast.errors import ConfigError
+    from gaitcast.training.export import export_run  # deferred: torch (train extra)
+    from gaitcast.training.run import load_run  # deferred: torch (train extra)
     if args.hops < 1 or args.ref_hops < 1:
         raise ConfigError("--hops and --ref-hops must be >= 1")
     kinds = list(dict.fromkeys((["int8"] if args.int8 else []) + list(args.quantize)))
@@ -183,8 +168,6 @@ def run(args) -> int:
     model = timing = None
     rec = test_recs = None
     if args.data:
-        from gaitcast.data.loaders import pick_recording
-        from gaitcast.data.loaders import load_dataset
 
         ds = load_dataset(args.data)
         if args.recording and "/" not in args.recording:
@@ -198,8 +181,6 @@ def run(args) -> int:
     if args.bundle:
         bundle = Path(args.bundle)
     elif args.run:
-        from gaitcast.training.export import export_run
-        from gaitcast.training.run import load_run
 
         bundle = Path(tmp.name) / "bundle"
         print(f"bench runtime: exporting {args.run} ...", flush=True)
@@ -217,7 +198,6 @@ def run(args) -> int:
     man = json.loads((bundle / "manifest.json").read_text())
     C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
     if rec is not None:
-        from gaitcast.predict import recording_for_bundle
 
         raw = recording_for_bundle(rec, man)
     elif args.bundle or args.run:
@@ -230,7 +210,7 @@ def run(args) -> int:
     rt = None
 
     # --- references, same process, same models, one thread.
-    import onnxruntime as ort
+    import onnxruntime as ort  # deferred: onnxruntime's Python API (checks only; the runtime loads the library itself)
 
     def session(entry):  # the C++ runtime's options
         so = ort.SessionOptions()
@@ -246,7 +226,7 @@ def run(args) -> int:
                           lambda x: ms.run(None, {"window": x}), args.ref_hops)
     torch_ns = None
     if model is not None:
-        import torch
+        import torch  # deferred: torch (train extra)
 
         torch.set_num_threads(1)
         with torch.inference_mode():
@@ -302,7 +282,6 @@ def run(args) -> int:
         engines.append(("PyTorch eager, float32 (whole hop)", "torch", wbytes, figures["torch_hop_p50_ms"]))
     quant = {}
     for k in kinds:
-        from gaitcast.predict import runtime_predict
 
         qb = Path(tmp.name) / k
         q, _ = _cpp_hops(qb, raw, args.hops)
@@ -325,7 +304,6 @@ def run(args) -> int:
               f"angle deviation from float32 over the recording: max {dev.max():.3f} deg, mean {dev.mean():.3f} deg"
               + ("" if args.run else " (random weights: not an accuracy figure)"))
         if rec is not None and args.run:
-            from gaitcast.bundle.quantize import pooled_accuracy_cost
 
             acc = pooled_accuracy_cost(bundle, qb, test_recs)
             quant[k]["accuracy"] = acc

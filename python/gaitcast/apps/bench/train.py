@@ -11,6 +11,10 @@ from __future__ import annotations
 import time
 
 from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
+from gaitcast.data.synth import DEFAULT_CHANNELS, generate
+from gaitcast.errors import ConfigError
+import numpy as np
+import warnings
 
 
 def register(sub) -> None:
@@ -32,7 +36,7 @@ def _median(xs):
 
 
 def matmul_flops(n: int = 1024, reps: int = 10) -> float:
-    import torch
+    import torch  # deferred: torch (train extra)
 
     a, b = torch.randn(n, n), torch.randn(n, n)
     c = torch.empty(n, n)
@@ -47,14 +51,12 @@ def matmul_flops(n: int = 1024, reps: int = 10) -> float:
 
 
 def run(args) -> int:
-    import numpy as np
-    import torch
-    import torch.nn.functional as F
+    from gaitcast.training.flops import proposed_flops  # deferred: torch (train extra)
+    from gaitcast.training.models.plain import PlainGaitModel, copy_into_fast  # deferred: torch (train extra)
+    from gaitcast.training.models.proposed import GaitModel  # deferred: torch (train extra)
+    import torch  # deferred: torch (train extra)
+    import torch.nn.functional as F  # deferred: torch (train extra)
 
-    from gaitcast.errors import ConfigError
-    from gaitcast.training.flops import proposed_flops
-    from gaitcast.training.models.plain import PlainGaitModel, copy_into_fast
-    from gaitcast.training.models.proposed import GaitModel
 
     if args.batch < 2 or args.steps < 1:
         raise ConfigError("--batch must be >= 2 and --steps >= 1")
@@ -119,15 +121,11 @@ def run(args) -> int:
 
 def _pipeline(model, stepper, B, C, L, steps, _):
     """Training steps fed by the real pipeline vs by random tensors, interleaved."""
-    import warnings
+    from gaitcast.training import pipeline as P  # deferred: torch (train extra)
+    from gaitcast.training.config import load_config  # deferred: torch (train extra)
+    from gaitcast.training.steps import Batcher, epoch_batches  # deferred: torch (train extra)
+    import torch  # deferred: torch (train extra)
 
-    import numpy as np
-    import torch
-
-    from gaitcast.data.synth import DEFAULT_CHANNELS, generate
-    from gaitcast.training import pipeline as P
-    from gaitcast.training.config import load_config
-    from gaitcast.training.steps import Batcher, epoch_batches
 
     chans = tuple(DEFAULT_CHANNELS)[:C] if C <= len(DEFAULT_CHANNELS) else None
     if chans is None or L != 1200:

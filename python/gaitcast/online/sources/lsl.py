@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaitcast.online.clock import now_us
+from gaitcast.clock import host_us
 from gaitcast.online.errors import SourceError
 from gaitcast.online.lsl_env import import_pylsl
 from gaitcast.online.sources.base import SampleBlock, Source
@@ -29,7 +29,7 @@ class LslSource(Source):
     def __init__(self, stream_name: str, resolve_timeout_s: float = 5.0, lsl_config=None,
                  max_chunk: int = 0):
         pylsl = import_pylsl(lsl_config)
-        from pylsl.util import LostError
+        from pylsl.util import LostError  # deferred: pylsl (lsl extra)
         self._lost_error = LostError
         found = pylsl.resolve_byprop("name", stream_name, 1, resolve_timeout_s)
         if not found:
@@ -70,7 +70,7 @@ class LslSource(Source):
             return None
         if len(ts) == 0:
             return None
-        t_arr = now_us()
+        t_arr = host_us()
         x = self._buf[:len(ts)].astype(np.float32)
         blk = SampleBlock(x, self._count, t_arr, np.asarray(ts, dtype=np.float64))
         self._count += len(ts)

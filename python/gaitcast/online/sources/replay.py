@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitcast.online.clock import now_us, sleep_until_us
+from gaitcast.clock import host_us, sleep_until_us
 from gaitcast.online.errors import SourceError
 from gaitcast.online.sources.base import SampleBlock, Source
 
@@ -31,9 +31,9 @@ class ReplayFaults:
 def load_recording(path, key: str | None = None):
     """One recording from any dataset path gaitcast reads; `key` is SUBJECT/TRIAL."""
     try:
-        from gaitcast.data import load_dataset
+        from gaitcast.data import load_dataset  # deferred: an optional import probed at run time
     except ImportError:  # the data package's loader front door is not there yet
-        from gaitcast.data.native import load_native as load_dataset
+        from gaitcast.data.native import load_native as load_dataset  # deferred: an optional import probed at run time
     ds = load_dataset(path)
     recs = list(ds)
     if not recs:
@@ -101,15 +101,15 @@ class ReplaySource(Source):
             self.finished = True
             return None
         if self._t0_us is None:
-            self._t0_us = now_us()
+            self._t0_us = host_us()
         end = min(n, self._next + self.block)
         due = self._due_us(end)
-        limit = now_us() + int(timeout_s * 1e6)
+        limit = host_us() + int(timeout_s * 1e6)
         if due > limit:
             sleep_until_us(limit)
             return None
         sleep_until_us(due)
-        t_arr = now_us()
+        t_arr = host_us()
         x = np.array(self._emg[self._next:end], dtype=np.float32)
         f = self.faults
         if f.nan_at_s is not None:

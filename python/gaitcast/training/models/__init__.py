@@ -8,6 +8,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from gaitcast.errors import ConfigError
+from gaitcast.training.models.adabn import AdaBNBaseline
+from gaitcast.training.models.lstm import LSTMBaseline
+from gaitcast.training.models.proposed import GaitModel
+from gaitcast.training.models.stcnn import SpatioTemporalCNN
+from gaitcast.training.models.tcn import TCNBaseline
+from gaitcast.training.models.timesnet import TimesNetBaseline
+from gaitcast.training.models.transformer import TransformerBaseline
 
 MODELS = ("proposed", "stcnn", "lstm", "tcn", "transformer", "timesnet", "adabn")
 
@@ -46,23 +53,12 @@ class Variant:
 def build_model(name: str, channels: int, length: int, variant="A,B,C"):
     name = str(name).lower()
     if name == "proposed":
-        from gaitcast.training.models.proposed import GaitModel
 
         v = Variant.parse(variant)
         return GaitModel(channels, length, decouple=v.A, predict_activation=v.B, activation_filter=v.C,
                          angle_loss=v.R)
-    if name == "stcnn":
-        from gaitcast.training.models.stcnn import SpatioTemporalCNN as M
-    elif name == "adabn":
-        from gaitcast.training.models.adabn import AdaBNBaseline as M
-    elif name == "lstm":
-        from gaitcast.training.models.lstm import LSTMBaseline as M
-    elif name == "tcn":
-        from gaitcast.training.models.tcn import TCNBaseline as M
-    elif name == "transformer":
-        from gaitcast.training.models.transformer import TransformerBaseline as M
-    elif name == "timesnet":
-        from gaitcast.training.models.timesnet import TimesNetBaseline as M
-    else:
+    baselines = {"stcnn": SpatioTemporalCNN, "adabn": AdaBNBaseline, "lstm": LSTMBaseline, "tcn": TCNBaseline,
+                 "transformer": TransformerBaseline, "timesnet": TimesNetBaseline}
+    if name not in baselines:
         raise ConfigError(f"unknown model {name!r}; choose one of {', '.join(MODELS)}")
-    return M(channels, length)
+    return baselines[name](channels, length)

@@ -14,6 +14,7 @@ import torch
 import torch.nn as nn
 
 from gaitcast.training.models.stcnn import SpatioTemporalCNN
+from gaitcast.training.models.layers import ChannelsLastBN
 
 
 class AdaBNBaseline(SpatioTemporalCNN):
@@ -26,8 +27,6 @@ class _Stop(Exception):
 
 def _rows(bn: nn.Module, x: torch.Tensor) -> torch.Tensor:
     """The (rows, features) matrix a batch norm takes its statistics over."""
-    from gaitcast.training.models.layers import ChannelsLastBN
-
     f = bn.num_features
     if isinstance(bn, ChannelsLastBN):
         return x.reshape(-1, f)

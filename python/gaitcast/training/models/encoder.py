@@ -23,6 +23,7 @@ from __future__ import annotations
 import torch.nn as nn
 
 from gaitcast.training.models.layers import ChannelsLastBN, ConvPool, SpatialConv
+from gaitcast.errors import ConfigError
 
 FILTERS = 16
 KERNELS = (6, 5)
@@ -39,12 +40,10 @@ def encoder_lengths(length: int) -> tuple[int, int]:
 
 class Encoder(nn.Module):
     """(B, C, L) z-scored window -> (B, C*T2*16) features."""
-
     def __init__(self, channels: int, length: int):
         super().__init__()
         t1, t2 = encoder_lengths(length)
         if t2 < 1:
-            from gaitcast.errors import ConfigError
 
             raise ConfigError(f"window of {length} samples is too short for the Table I encoder "
                               f"(needs at least {POOL * (POOL * 1 + KERNELS[1] - 1) + KERNELS[0] - 1} samples)")

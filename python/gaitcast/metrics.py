@@ -93,7 +93,7 @@ def paired_test(a: dict, b: dict) -> dict:
     """Wilcoxon signed-rank test of per-subject values `a` vs `b` ({subject: value}) over their
     common subjects. Returns n, the median of a - b, the statistic and the two-sided p-value (None
     when fewer than 2 common subjects or all differences are zero: the test is undefined)."""
-    from scipy import stats
+    from scipy import stats  # deferred: scipy (filter design only; a board runs stored coefficients)
 
     common = sorted(set(a) & set(b))
     d = np.asarray([a[s] - b[s] for s in common], dtype=np.float64)
@@ -113,3 +113,25 @@ def fmt_mean_std(ms: dict, digits: int = 2) -> str:
     if not ms or ms.get("n", 0) == 0 or not math.isfinite(ms.get("mean", float("nan"))):
         return "–"
     return f"{ms['mean']:.{digits}f} ({ms['std']:.{digits}f})"
+
+
+def accuracy(pred, true) -> dict:
+    """Accuracy of what an online session sent: RMSE, NRMSE and R² over the windows where both the
+    target and the recorded angle exist. A window whose target was not sent (held, stale) is NaN
+    there by design, so non-finite pairs are dropped and counted (`dropped`) instead of raising as
+    `scores` does; undefined metrics (fewer than two pairs, constant labels) are NaN."""
+    p = np.asarray(pred, dtype=np.float64).reshape(-1)
+    t = np.asarray(true, dtype=np.float64).reshape(-1)
+    if p.shape != t.shape:
+        raise DataError(f"predicted and true angles differ in length ({p.size} vs {t.size})")
+    ok = np.isfinite(p) & np.isfinite(t)
+    n = int(ok.sum())
+    out = {"n": n, "dropped": int(p.size - n), "rmse": math.nan, "nrmse": math.nan, "r2": math.nan}
+    if n < 2:
+        return out
+    y, q = t[ok], p[ok]
+    out["rmse"] = rmse(y, q)
+    if float(y.max() - y.min()) > 0:
+        out["nrmse"] = nrmse(y, q)
+        out["r2"] = r2(y, q)
+    return out
