@@ -26,3 +26,7 @@ def pytest_collection_modifyitems(session, config, items):
         other = seen.setdefault(path.name, path)
         if other != path:
             raise pytest.UsageError(f"test file names must be unique: {other} and {path}")
+
+
+# An illegal host-state transition raises in the suite (gaitcast.online.host_state).
+os.environ.setdefault("GAITCAST_STRICT_TRANSITIONS", "1")

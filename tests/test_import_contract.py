@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / "python"
 
 # Layer of each part of the package; a module may import its own part and lower layers only.
 LAYERS: dict[str, int] = {
-    "gaitcast": 0, "gaitcast.errors": 0, "gaitcast.limits": 0, "gaitcast.clock": 0, "gaitcast._core": 0,
+    "gaitcast": 0, "gaitcast.errors": 0, "gaitcast.limits": 0, "gaitcast.clock": 0, "gaitcast.realtime": 0, "gaitcast._core": 0,
     "gaitcast.ort": 1, "gaitcast.dsp": 1, "gaitcast.metrics": 1,
     "gaitcast.runtime": 2, "gaitcast.data": 2,
     "gaitcast.bundle": 3, "gaitcast.predict": 3, "gaitcast.link": 3,
@@ -34,7 +34,7 @@ LAYERS: dict[str, int] = {
 RUNTIME_TOP = 4  # layers 0..4 are the runtime: they run on a board without torch or the simulator
 FORBIDDEN_IN_RUNTIME = ("torch", "captum", "gaitcast.training", "gaitcast.apps", "gaitcast_sim")
 # The simulator stands beside training: it may use the host's wire formats, nothing above them.
-SIM_MAY_IMPORT = ("gaitcast.errors", "gaitcast.limits", "gaitcast.clock", "gaitcast.link")
+SIM_MAY_IMPORT = ("gaitcast.errors", "gaitcast.limits", "gaitcast.clock", "gaitcast.realtime", "gaitcast.link")
 
 
 def part_of(module: str) -> str:

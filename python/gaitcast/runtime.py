@@ -11,6 +11,7 @@ names another; the C++ core loads it by path (telemetry off, set before it loads
 from __future__ import annotations
 
 import os
+from enum import IntFlag
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,11 @@ import json
 _rt = _core.runtime
 
 FLAGS: dict[str, int] = dict(_rt.FLAGS)
+# The prediction flag bits, named once (their values come from the C++ core: prediction.hpp).
+PredictionFlag = IntFlag("PredictionFlag", FLAGS)
+# Any of these: the prediction is not from a clean window (docs/bundle.md).
+NOT_CLEAN = (PredictionFlag.NONFINITE_OUTPUT | PredictionFlag.HELD | PredictionFlag.NONFINITE_INPUT
+             | PredictionFlag.FLAT | PredictionFlag.SATURATED | PredictionFlag.GAP)
 PREDICTION_DTYPE = np.dtype(_rt.prediction_dtype)
 PREDICTION_FIELDS = PREDICTION_DTYPE.names
 SCHEMA_VERSION: int = int(_rt.SCHEMA_VERSION)

@@ -13,6 +13,8 @@ import json
 import os
 import signal
 import sys
+
+from gaitcast.realtime import request_fifo
 from gaitcast_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise
 from gaitcast_sim.simulator import Simulator
 
@@ -75,11 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
 def set_realtime(priority: int = 10) -> str:
     """SCHED_FIFO for this process: the loop sleeps in select() every millisecond, so it cannot
     starve the machine. Returns what happened, for the log."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        return f"real-time scheduling SCHED_FIFO priority {priority}"
-    except (AttributeError, PermissionError, OSError) as exc:
-        return f"real-time scheduling not allowed ({exc}); running at normal priority"
+    note = request_fifo(priority, "the simulator")
+    return f"real-time scheduling SCHED_FIFO priority {priority}" if not note else \
+        f"real-time scheduling not allowed ({note}); running at normal priority"
 
 
 def _ms(p: dict) -> str:

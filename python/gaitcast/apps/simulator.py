@@ -58,7 +58,7 @@ class SimulatorProcess:
         except (OSError, AttributeError) as exc:
             self.realtime = f"simulator not real-time ({getattr(exc, 'strerror', exc)})"
         # A microcontroller has a CPU of its own: keep the simulator off the CPU the session's loop
-        # takes (the last allowed one, OnlineSession._placement), where it would wait for compute.
+        # takes (the last allowed one, gaitcast.realtime.split_cpus), where it would wait for compute.
         try:
             cpus = sorted(os.sched_getaffinity(0))
             if len(cpus) >= 2:

@@ -63,6 +63,10 @@ class Link(abc.ABC):
     the telemetry that has arrived.
     """
     timeout_s: float = 0.5
+    # Capabilities (python-can puts fileno() on BusABC the same way): what the session may ask
+    # of any link without knowing which one it is.
+    kind: str = "none"            # "uart", "can" or "none"
+    has_device: bool = True       # False for NullLink: nothing answers, so silence is no fault
 
     def __init__(self) -> None:
         self.stats = LinkStats()
@@ -80,7 +84,8 @@ class Link(abc.ABC):
     @abc.abstractmethod
     def clear_faults(self) -> Status: ...
     @abc.abstractmethod
-    def get_status(self) -> Status: ...
+    def get_status(self, timeout_s: float | None = None) -> Status:
+        """STATUS from the device, waiting at most `timeout_s` (default: the link's timeout_s)."""
     @abc.abstractmethod
     def get_config(self) -> Config: ...
     @abc.abstractmethod
@@ -95,6 +100,17 @@ class Link(abc.ABC):
     def poll(self) -> list[Telemetry]: ...
     @abc.abstractmethod
     def close(self) -> None: ...
+
+    def fileno(self) -> int | None:
+        """A descriptor that becomes readable when the device answers (for select()); None if the
+        link has none."""
+        return None
+
+    @property
+    def angle_at_enable(self) -> float | None:
+        """The joint's angle as the device reported it at the last ENABLE, where the protocol
+        carries one (CAN MIT mode's ENTER reply); None otherwise."""
+        return None
 
     def __enter__(self):
         return self

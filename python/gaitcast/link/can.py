@@ -24,6 +24,8 @@ from gaitcast.clock import wire_diff_us, wire_us
 
 
 class CanLink(Link):
+    kind = "can"
+
     def __init__(self, interface: str, channel: str, profile: str = "legacy",
                  motor: str = "AK80-9", motor_id: int = 1, gear_ratio: float = 1.0,
                  offset_rad: float = 0.0, kp: float = 100.0, kd: float = 2.0,
@@ -66,7 +68,7 @@ class CanLink(Link):
         self._outstanding: deque = deque(maxlen=256)  # (seq, t_emg_us, t_send_us, clamp bits)
         self._last_reply: mit.MotorReply | None = None
         self._last_cmd_angle: float | None = None
-        self.angle_at_enable: float | None = None   # knee angle in the last ENTER reply (deg)
+        self._angle_at_enable: float | None = None   # knee angle in the last ENTER reply (deg)
         self._last_cmd_us = 0
         self._last_frame = None
         self._telemetry: list[P.Telemetry] = []
@@ -111,12 +113,13 @@ class CanLink(Link):
             out.append((rep, wire_us()))
         return out
 
-    def _exchange(self, data: bytes) -> mit.MotorReply:
+    def _exchange(self, data: bytes, timeout_s: float | None = None) -> mit.MotorReply:
         """Send one frame and wait for its reply (blocking commands only)."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         self.poll()  # account for what is already in flight
         n_before = len(self._outstanding)
         self._send(data)
-        deadline = time.monotonic() + self.timeout_s
+        deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             for rep, t in self._recv_all():
                 if self._outstanding and n_before:
@@ -127,7 +130,7 @@ class CanLink(Link):
             time.sleep(0.0002)
         self.stats.error("timeout")
         raise LinkError(f"no answer from motor {self.motor_id} on {self.interface}:{self.channel}"
-                        f" within {self.timeout_s * 1000:.0f} ms: is it powered, on this bus, "
+                        f" within {timeout_s * 1000:.0f} ms: is it powered, on this bus, "
                         f"with this ID and profile ({self.profile})?")
 
     # -- status
@@ -150,8 +153,8 @@ class CanLink(Link):
             raise LinkError("motor reports over-temperature: let it cool, then clear_faults()")
         self._state = P.ACTIVE
         self._outstanding.clear()
-        self.angle_at_enable = self.map.to_knee(rep.p)
-        self._last_cmd_angle = self.angle_at_enable  # rate-limit from the measured angle
+        self._angle_at_enable = self.map.to_knee(rep.p)
+        self._last_cmd_angle = self._angle_at_enable  # rate-limit from the measured angle
         self._last_cmd_us = wire_us()
         return self._status()
 
@@ -167,9 +170,22 @@ class CanLink(Link):
             self._state = P.IDLE
         return self._status()
 
-    def get_status(self) -> P.Status:
-        self.ping()
+    def get_status(self, timeout_s: float | None = None) -> P.Status:
+        self.ping(timeout_s)
         return self._status()
+
+    @property
+    def angle_at_enable(self) -> float | None:
+        return self._angle_at_enable
+
+    def fileno(self) -> int | None:
+        # slcan reads a serial port; socketcan has a socket; `virtual` has neither.
+        ser = getattr(self.bus, "serialPortOrig", None)
+        try:
+            fd = ser.fileno() if ser is not None else self.bus.fileno()
+        except (NotImplementedError, AttributeError, OSError, ValueError):
+            return None
+        return fd if isinstance(fd, int) and fd >= 0 else None
 
     def get_config(self) -> P.Config:
         return self._config
@@ -185,12 +201,12 @@ class CanLink(Link):
         self._config = cfg
         return cfg
 
-    def ping(self) -> float:
+    def ping(self, timeout_s: float | None = None) -> float:
         # The last command again when active (idempotent); a zero-gain command otherwise.
         data = self._last_frame if self._state == P.ACTIVE and self._last_frame else \
             mit.pack_command(self.profile, self.range, 0.0, 0.0, 0.0, 0.0, 0.0)
         t0 = time.monotonic()
-        rep = self._exchange(data)
+        rep = self._exchange(data, timeout_s)
         self._check_faults(rep)
         return time.monotonic() - t0
 

@@ -3,10 +3,13 @@ from __future__ import annotations
 
 from gaitcast.link import protocol as P
 from gaitcast.link.base import Link
-from gaitcast.clock import wire_diff_us, wire_us
+from gaitcast.clock import wire_us
 
 
 class NullLink(Link):
+    kind = "none"
+    has_device = False
+
     def __init__(self) -> None:
         super().__init__()
         self._config = P.Config()
@@ -26,7 +29,7 @@ class NullLink(Link):
     def clear_faults(self):
         return self._status()
 
-    def get_status(self):
+    def get_status(self, timeout_s=None):
         return self._status()
 
     def get_config(self):

@@ -18,6 +18,8 @@ _OUTSTANDING_MAX = 256
 
 
 class UartLink(Link):
+    kind = "uart"
+
     def __init__(self, port: str, baud: int = 921600, timeout_s: float = 0.5) -> None:
         super().__init__()
         import serial  # deferred: pyserial (UART links only)
@@ -94,11 +96,12 @@ class UartLink(Link):
             self.stats.error(kind, a - b)
         self._seen = now
 
-    def _request(self, cmd: int, payload: bytes, want: int):
+    def _request(self, cmd: int, payload: bytes, want: int, timeout_s: float | None = None):
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         self._replies.clear()
         self._write(P.build_frame(cmd, payload))
         self.stats.sent += 1
-        deadline = time.monotonic() + self.timeout_s
+        deadline = time.monotonic() + timeout_s
         while True:
             self._pump()
             for i, (rcmd, reply) in enumerate(self._replies):
@@ -112,7 +115,7 @@ class UartLink(Link):
             if left <= 0:
                 self.stats.error("timeout")
                 raise LinkError(f"no answer to {P.COMMAND_NAMES.get(cmd, hex(cmd))} within "
-                                f"{self.timeout_s * 1000:.0f} ms on {self.port}: is the device "
+                                f"{timeout_s * 1000:.0f} ms on {self.port}: is the device "
                                 "(or gaitcast-sim) running and on this port?")
             select.select([self._fd], [], [], left)
 
@@ -127,8 +130,11 @@ class UartLink(Link):
     def clear_faults(self) -> P.Status:
         return self._request(P.CLEAR_FAULTS, b"", P.STATUS)
 
-    def get_status(self) -> P.Status:
-        return self._request(P.GET_STATUS, b"", P.STATUS)
+    def get_status(self, timeout_s: float | None = None) -> P.Status:
+        return self._request(P.GET_STATUS, b"", P.STATUS, timeout_s)
+
+    def fileno(self) -> int:
+        return self._fd
 
     def get_config(self) -> P.Config:
         return self._request(P.GET_CONFIG, b"", P.CONFIG)

@@ -1,6 +1,7 @@
 """The fault policy of an online session: what is detected, and what the session does about it.
 
-Documented in docs/online.md ("Faults and the safety policy"); the numbers are these defaults.
+Documented in docs/online.md ("Faults and the safety policy"); the numbers are these defaults. The
+host states (RUN, HOLD, SAFE, LOST) and their transition table are in host_state.py.
 
 | fault                          | detected by                                  | action                                   |
 |--------------------------------|----------------------------------------------|------------------------------------------|
@@ -53,6 +54,3 @@ class FaultPolicy:
     storm_window_s: float = 10.0
     storm_backoff_s: float = 5.0    # ... and the next waits 5 s, then 10, 20, ... up to 60 s
 
-
-# Host-side session states.
-WARMUP, RUN, HOLD, SAFE, LOST = "warmup", "run", "hold", "safe", "lost"

@@ -1,10 +1,12 @@
-"""Target sinks: where each prediction goes. A thin, thread-safe adapter over `gaitcast.link`.
+"""Target sinks: where each prediction goes. A lock around a `gaitcast.link.Link` and the
+normalisation of its replies; everything link-specific is a capability of the Link itself.
 
     uart:PORT[@BAUD]  can:slcan:PORT  can:socketcan:CHANNEL  can:virtual   (gaitcast.link)
-    none              nothing leaves the host (the link's NullLink); targets are logged
+    none              nothing leaves the host (NullLink); targets are logged
 
 The session calls `send` from the runtime loop's thread, `poll` from its telemetry thread and
-`enable`/`disable`/`recover` from the main thread, so every link call goes through one lock.
+`enable`/`disable`/`get_status` from the main and telemetry threads, so every link call goes
+through one lock.
 """
 from __future__ import annotations
 
@@ -12,9 +14,9 @@ import threading
 from dataclasses import dataclass
 
 from gaitcast.clock import host_us, unwrap32
-from gaitcast.online.errors import SinkError
 from gaitcast.link import open_link
 from gaitcast.online.can_log import log_bus_traffic
+from gaitcast.online.errors import SinkError
 
 
 @dataclass
@@ -37,7 +39,7 @@ def _kind(obj) -> str:
 
 
 def _host_time(t32: int, now: int) -> int:
-    """The link stamps replies with the host clock mod 2^32; unwrap against now (or use now)."""
+    """The link stamps replies with the wire clock (mod 2^32); unwrap against now (or use now)."""
     return unwrap32(int(t32), now) if t32 else now
 
 
@@ -47,15 +49,9 @@ class TargetSink:
     def __init__(self, spec: str, link=None, can_log=None, **link_options):
         self.spec = spec
         self._lock = threading.Lock()
-        self._seq = 0
-        self.is_can = spec.startswith("can:")
-        if link is not None:
-            self.link = link
-        else:
-
-            self.link = open_link(spec, **link_options)
+        self.link = link if link is not None else open_link(spec, **link_options)
+        self.is_can = self.link.kind == "can"
         if can_log is not None and self.is_can:
-
             try:
                 log_bus_traffic(self.link, can_log)
             except OSError as exc:
@@ -65,59 +61,39 @@ class TargetSink:
     @property
     def has_device(self) -> bool:
         """False for `none`: nothing answers, so silence is not a fault there."""
-        return self.link is not None and self.spec != "none"
+        return self.link.has_device
 
-    def enable(self) -> None:
+    def enable(self):
         """CLEAR_FAULTS then ENABLE: the device starts from its measured angle, rate limited, and
-        accepts any first sequence number (no target of an earlier run can be replayed)."""
-        if self.link is None:
-            return None
+        accepts any first sequence number (no target of an earlier run can be replayed). Returns
+        the device's STATUS after ENABLE."""
         with self._lock:
             self.link.clear_faults()
-            return self.link.enable()     # the device's STATUS after ENABLE
+            return self.link.enable()
 
     def angle_at_enable(self) -> float | None:
         """The joint's measured angle as the device reported it at the last ENABLE, where the
-        link has it (CAN: MIT mode's ENTER reply, kept by the link as its rate limiter's start);
-        None for UART (STATUS has no angle) and for `none`."""
-        if self.link is None or not self.is_can:
-            return None
+        protocol carries one (CAN: MIT mode's ENTER reply); None otherwise."""
         a = self.link.angle_at_enable
         return None if a is None else float(a)
 
     def disable(self) -> None:
-        if self.link is None:
-            return
         with self._lock:
             self.link.disable()
 
     def get_status(self, timeout_s: float | None = None):
         """STATUS from the device. `timeout_s` bounds how long the link lock is held: a routine
         probe must never make the loop's next target wait behind a lost reply."""
-        if self.link is None:
-            return None
         with self._lock:
-            old = getattr(self.link, "timeout_s", None)
-            if timeout_s is not None and old is not None:
-                self.link.timeout_s = timeout_s
-            try:
-                return self.link.get_status()
-            finally:
-                if timeout_s is not None and old is not None:
-                    self.link.timeout_s = old
+            return self.link.get_status(timeout_s)
 
     def send(self, angle_deg: float, velocity_dps: float, t_emg_us: int, flags: int) -> tuple[int, int]:
         """Send one target; returns (seq, host time the frame was written)."""
         with self._lock:
-            if self.link is None:
-                self._seq = (self._seq + 1) & 0xFFFF
-                return self._seq, host_us()
             seq = self.link.send_target(angle_deg, velocity_dps, t_emg_us & 0xFFFFFFFF, flags)
             return int(seq), host_us()
 
     def poll(self) -> list[Reply]:
-        if self.link is None:
-            return []
         with self._lock:
             got = self.link.poll()
         t = host_us()
@@ -126,30 +102,15 @@ class TargetSink:
     def fileno(self) -> int | None:
         """A descriptor that becomes readable when the device answers, so the telemetry thread
         can sleep in select() (GIL released) instead of polling; None when there is none."""
-        link = self.link
-        if link is None:
-            return None
-        for get in (lambda: link.fileno(), lambda: link._fd,
-                    lambda: link.bus.serialPortOrig.fileno(), lambda: link.bus.fileno()):
-            try:
-                fd = get()
-            except Exception:
-                continue
-            if isinstance(fd, int) and fd >= 0:
-                return fd
-        return None
+        return self.link.fileno()
 
     def errors(self) -> dict[str, int]:
         """The link's error counters by kind (crc, frame, nack_<reason>, lost, timeout, io...)."""
-        if self.link is None:
-            return {}
         with self._lock:
             return dict(self.link.stats.errors)
 
     def stats(self) -> dict:
         """Flat numeric counters for the summary."""
-        if self.link is None:
-            return {}
         with self._lock:
             st = self.link.stats
             out = {"sent": st.sent, "received": st.received}
@@ -159,6 +120,5 @@ class TargetSink:
         return out
 
     def close(self) -> None:
-        if self.link is not None:
-            with self._lock:
-                self.link.close()
+        with self._lock:
+            self.link.close()
