@@ -7,6 +7,7 @@ option(GAITCAST_PYTHON "Build the pybind11 modules (set by pip / scikit-build-co
 option(GAITCAST_WERROR "Treat compiler warnings as errors (CI)" OFF)
 option(GAITCAST_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GAITCAST_BUILD_EXAMPLES "Build the C++-only example programs" ON)
+option(GAITCAST_BUILD_RT "Build gaitcast-rt, the board program without Python (docs/rt.md)" ON)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -43,3 +44,6 @@ endif()
 
 add_subdirectory(cpp)
 add_subdirectory(firmware)
+if(GAITCAST_BUILD_RT)
+  add_subdirectory(cpp/rt)
+endif()

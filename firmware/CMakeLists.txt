@@ -6,6 +6,7 @@ add_library(gaitcast_firmware STATIC
   core/gc_firmware.c
   core/gc_mit.c
   core/gc_knee.c
+  core/gc_host.c
 )
 set_target_properties(gaitcast_firmware PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 target_include_directories(gaitcast_firmware PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core)
@@ -27,7 +28,8 @@ if(GAITCAST_BUILD_TESTS)
       "  or configure with -DGAITCAST_BUILD_TESTS=OFF to skip the C++ tests.")
   endif()
   add_executable(test_firmware
-    tests/test_frame.cpp tests/test_firmware.cpp tests/test_mit.cpp tests/test_knee.cpp)
+    tests/test_frame.cpp tests/test_firmware.cpp tests/test_mit.cpp tests/test_knee.cpp
+    tests/test_host.cpp)
   target_link_libraries(test_firmware PRIVATE gaitcast_firmware gaitcast_warnings
                         nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
   target_compile_definitions(test_firmware PRIVATE

@@ -1,0 +1,129 @@
+// gaitcast-rt: a bundle online without Python (docs/rt.md). Source -> the runtime's fixed-period
+// loop -> the exoskeleton over UART (protocol v1) or CAN (MIT mode), with `gaitcast run`'s safety
+// and fault policy and session log. Exit status: 0 done (also after SIGINT/SIGTERM), 2 usage,
+// 3 refused before anything was enabled (bundle, source, device), 1 failed while running.
+#include <csignal>
+#include <cstdio>
+#include <ctime>
+#include <iostream>
+
+#include "args.hpp"
+#include "gaitcast/runtime.hpp"
+#include "open.hpp"
+#include "session.hpp"
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_signal(int) { g_stop = true; }
+
+void print_summary(const nlohmann::json& s) {
+  auto f = [](const nlohmann::json& v, int nd) {
+    if (!v.is_number()) return std::string("n/a");
+    char b[32];
+    std::snprintf(b, sizeof b, "%.*f", nd, v.get<double>());
+    return std::string(b);
+  };
+  std::printf("session: %lld targets sent, %lld telemetry, %lld held, %lld stale (%s)\n",
+              s["targets_sent"].get<long long>(), s["telemetry_received"].get<long long>(),
+              s["targets_held"].get<long long>(), s["stale"].get<long long>(), s["end_reason"].get<std::string>().c_str());
+  std::printf("  end-to-end latency (arrival -> %s): p50 %s ms, p99 %s ms, max %s ms\n",
+              s["e2e_ends_at"].get<std::string>().c_str(), f(s["e2e_p50_ms"], 3).c_str(), f(s["e2e_p99_ms"], 3).c_str(),
+              f(s["e2e_max_ms"], 3).c_str());
+  std::printf("  lead time (horizon %g ms - latency): p50 %s ms, worst %s ms\n", s["horizon_ms"].get<double>(),
+              f(s["lead_time_ms"], 2).c_str(), f(s["lead_time_min_ms"], 2).c_str());
+  const auto& lp = s["loop"];
+  std::printf("  missed deadlines %lld; loop: %s, %llu cycles, %llu overruns\n", s["missed_deadlines"].get<long long>(),
+              lp["realtime"].get<bool>() ? "SCHED_FIFO" : "not real-time", lp["cycles"].get<unsigned long long>(),
+              lp["overruns"].get<unsigned long long>());
+  std::string ev;
+  for (auto& [k, v] : s["counters"].items())
+    if (k.rfind("event_", 0) == 0) ev += (ev.empty() ? "" : ", ") + k.substr(6) + " " + std::to_string(v.get<long long>());
+  if (!ev.empty()) std::printf("  events: %s\n", ev.c_str());
+}
+
+int refuse(const std::string& what) {
+  std::cerr << "gaitcast-rt: refused: " << what << "\n";
+  return 3;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace gaitcast::rt;
+  Args args;
+  try {
+    args = parse_args(std::vector<std::string>(argv + 1, argv + argc));
+  } catch (const UsageError& e) {
+    std::cerr << "gaitcast-rt: " << e.what() << "\n" << usage_text();
+    return 2;
+  }
+  if (args.help) {
+    std::cout << usage_text();
+    return 0;
+  }
+  struct sigaction sa{};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  std::signal(SIGPIPE, SIG_IGN);
+
+  std::string log = args.log;
+  if (log.empty()) {
+    char b[64];
+    const std::time_t t = std::time(nullptr);
+    std::strftime(b, sizeof b, "runs/session-%Y%m%d-%H%M%S", std::localtime(&t));
+    log = b;
+  }
+  // Each check before anything is enabled: bundle (hashes), source (channels, rate), device.
+  std::unique_ptr<gaitcast::Runtime> rt;
+  try {
+    rt = gaitcast::Runtime::open(args.bundle, args.ort);
+  } catch (const gaitcast::BundleError& e) {
+    return refuse(e.what());
+  } catch (const std::exception& e) {
+    return refuse(std::string("cannot run the bundle: ") + e.what() +
+                  " (point --ort or GAITCAST_ORT_LIBRARY at libonnxruntime.so)");
+  }
+  std::unique_ptr<Source> source;
+  try {
+    source = open_source(parse_source_spec(args.source));
+    check_against_bundle(*source, rt->bundle().channels, rt->bundle().fs_hz);
+  } catch (const std::exception& e) {
+    return refuse(e.what());
+  }
+  std::unique_ptr<Link> link;
+  try {
+    const SinkSpec sink = parse_sink_spec(args.sink);
+    std::string can_log;
+    if (sink.kind == "slcan" || sink.kind == "socketcan") {
+      std::system(("mkdir -p '" + log + "'").c_str());
+      can_log = log + "/can.log";
+    }
+    link = open_link(sink, args.link_options, args.timeout_ms / 1000.0, can_log);
+  } catch (const std::exception& e) {
+    return refuse(std::string("the device does not answer or cannot be opened: ") + e.what());
+  }
+  try {
+    SessionConfig cfg;
+    cfg.duration_s = args.duration_s;
+    cfg.margin_ms = args.margin_ms;
+    cfg.realtime_priority = args.realtime ? 80 : 0;
+    cfg.progress = !args.quiet;
+    cfg.device_log = args.device_log;
+    std::string cmd;
+    for (int i = 0; i < argc; ++i) cmd += (i ? " " : "") + std::string(argv[i]);
+    cfg.meta = {{"command", cmd}};
+    Session session(*rt, *source, *link, log, cfg);
+    std::printf("gaitcast-rt: %s (%zu ch at %g Hz) -> %s -> %s; log %s\n", source->name.c_str(),
+                source->channels.size(), source->fs_hz, args.bundle.c_str(), link->spec().c_str(), log.c_str());
+    std::fflush(stdout);
+    const auto s = session.run(g_stop);
+    print_summary(s);
+  } catch (const std::exception& e) {
+    std::cerr << "gaitcast-rt: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
