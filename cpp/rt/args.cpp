@@ -42,7 +42,10 @@ Args parse_args(const std::vector<std::string>& argv) {
     else if (k == "--log") a.log = value();
     else if (k == "--device-log") a.device_log = value();
     else if (k == "--ort") a.ort = value();
-    else if (k == "--duration") a.duration_s = parse_number(value(), "--duration");
+    else if (k == "--duration") {
+      a.duration_s = parse_number(value(), "--duration");
+      if (!(a.duration_s > 0)) throw UsageError("--duration must be > 0 seconds");
+    }
     else if (k == "--margin-ms") a.margin_ms = parse_number(value(), "--margin-ms");
     else if (k == "--timeout-ms") a.timeout_ms = parse_number(value(), "--timeout-ms");
     else if (k == "--no-realtime") a.realtime = false;
@@ -60,7 +63,6 @@ Args parse_args(const std::vector<std::string>& argv) {
   if (a.help) return a;
   if (a.bundle.empty()) throw UsageError("--bundle DIR is required (a folder written by gaitcast export)");
   if (a.source.empty()) throw UsageError("--source SPEC is required, e.g. replay:rec.csv or raw:stdin?channels=3&fs=500");
-  if (a.duration_s != -1 && !(a.duration_s > 0)) throw UsageError("--duration must be > 0 seconds");
   if (!(a.margin_ms >= 0)) throw UsageError("--margin-ms must be >= 0");
   if (!(a.timeout_ms > 0)) throw UsageError("--timeout-ms must be > 0");
   parse_source_spec(a.source);
