@@ -10,24 +10,8 @@ add_executable(gaitcast-rt
   replay_source.cpp raw_source.cpp)
 target_link_libraries(gaitcast-rt PRIVATE gaitcast_rt_parts gaitcast_core gaitcast_firmware gaitcast_warnings)
 
-# LSL where liblsl is there at build time; without it `--source lsl:` says how to get it.
-find_package(LSL CONFIG QUIET)
-if(LSL_FOUND)
-  target_sources(gaitcast-rt PRIVATE lsl_source.cpp)
-  target_link_libraries(gaitcast-rt PRIVATE LSL::lsl)
-  target_compile_definitions(gaitcast-rt PRIVATE GAITCAST_HAVE_LSL=1)
-else()
-  find_library(GAITCAST_LIBLSL lsl)
-  find_path(GAITCAST_LSL_INCLUDE lsl_c.h)
-  if(GAITCAST_LIBLSL AND GAITCAST_LSL_INCLUDE)
-    target_sources(gaitcast-rt PRIVATE lsl_source.cpp)
-    target_include_directories(gaitcast-rt PRIVATE ${GAITCAST_LSL_INCLUDE})
-    target_link_libraries(gaitcast-rt PRIVATE ${GAITCAST_LIBLSL})
-    target_compile_definitions(gaitcast-rt PRIVATE GAITCAST_HAVE_LSL=1)
-  else()
-    message(STATUS "gaitcast-rt: liblsl not found: built without the LSL source")
-  endif()
-endif()
+# LSL: the inlet (an lsl_source.cpp behind GAITCAST_HAVE_LSL, linked where liblsl is found) is not
+# written yet; without it `--source lsl:` says how to feed the samples instead (docs/rt.md).
 
 if(GAITCAST_BUILD_TESTS)
   add_executable(test_rt tests/test_args.cpp tests/test_slcan.cpp tests/test_raw_stream.cpp tests/test_session_log.cpp)

@@ -6,9 +6,6 @@
 #include "raw_source.hpp"
 #include "replay_source.hpp"
 #include "uart_link.hpp"
-#ifdef GAITCAST_HAVE_LSL
-#include "lsl_source.hpp"
-#endif
 
 namespace gaitcast::rt {
 namespace {
@@ -48,15 +45,10 @@ std::unique_ptr<Source> open_source(const SourceSpec& s) {
     const int port = s.target == "stdin" ? -1 : static_cast<int>(parse_number(s.target, "port"));
     return std::make_unique<RawSource>(port, C, parse_number(p.at("fs"), "fs"), names);
   }
-  if (s.kind == "lsl") {
-#ifdef GAITCAST_HAVE_LSL
-    return open_lsl_source(s.target, p.count("timeout") ? parse_number(p.at("timeout"), "timeout") : 5.0);
-#else
+  if (s.kind == "lsl")
     throw std::runtime_error("source lsl:" + s.target +
-                             ": gaitcast-rt was built without liblsl; install liblsl-dev and rebuild "
-                             "(or feed the samples as a raw stream: raw:stdin?channels=C&fs=HZ)");
-#endif
-  }
+                             ": gaitcast-rt was built without liblsl (its LSL inlet is not written yet, docs/rt.md); "
+                             "feed the samples as a raw stream instead: raw:stdin?channels=C&fs=HZ");
   throw UsageError("unknown source kind " + s.kind);
 }
 
