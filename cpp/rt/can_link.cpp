@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include "clock.hpp"
+#include "gc_firmware.h"
 
 namespace gaitcast::rt {
 namespace {
@@ -45,6 +46,14 @@ CanLink::CanLink(std::unique_ptr<CanBus> bus, const CanOptions& opt, const std::
   cmd_id_ = gc_mit_cmd_id(profile_, id);
   reply_id_ = gc_mit_reply_id(profile_, id);
   cmd_ext_ = reply_ext_ = profile_ == GC_MIT_CUBEMARS_V3;
+  // The device's configuration defaults, applied on the host: the firmware core's own numbers,
+  // so host and device agree on the limits.
+  gc_config_t cfg;
+  gc_config_default(&cfg);
+  wd_ms_ = cfg.watchdog_ms;
+  min_deg_ = cfg.min_angle_cdeg / 100.0;
+  max_deg_ = cfg.max_angle_cdeg / 100.0;
+  max_rate_dps_ = cfg.max_rate_cdps / 100.0;
   if (!candump_path.empty()) candump_ = std::fopen(candump_path.c_str(), "w");
 }
 

@@ -71,8 +71,8 @@ class CanLink : public Link {
   std::uint32_t cmd_id_, reply_id_;
   bool cmd_ext_, reply_ext_;
   int state_ = 0, faults_ = 0;
-  // The device's configuration, applied on the host (protocol v1 defaults: 150 ms, 0..120 deg, 500 deg/s).
-  double wd_ms_ = 150, min_deg_ = 0, max_deg_ = 120, max_rate_dps_ = 500;
+  // The device's configuration, applied on the host (gc_config_default: watchdog, joint limits, rate).
+  double wd_ms_ = 0, min_deg_ = 0, max_deg_ = 0, max_rate_dps_ = 0;
   std::deque<Outstanding> outstanding_;
   std::optional<double> last_cmd_angle_, angle_at_enable_;
   std::int64_t last_cmd_us_ = 0, last_heard_us_ = -1;
