@@ -19,6 +19,15 @@ def recording_csv(folder, repeats=2, channels=("RF", "VL", "BF"), seed=0) -> Pat
     return write_csv(rec, folder / f"rec{len(channels)}.csv")
 
 
+def simulator(folder, link="uart", faults=()):
+    """gaitcast-sim in its own process on a pty (the demo's and the session tests' fixture)."""
+    try:
+        from gaitcast.apps.simulator import SimOptions, SimulatorProcess
+    except ImportError:   # before the applications package (issue 16)
+        from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    return SimulatorProcess(folder, SimOptions(link=link, faults=list(faults)))
+
+
 def start_rt(exe, env, *args) -> subprocess.Popen:
     return subprocess.Popen([str(exe), *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
@@ -34,4 +43,4 @@ def run_python(*args, timeout=90) -> subprocess.CompletedProcess:
                           env=env, timeout=timeout)
 
 
-__all__ = ["BUNDLE", "recording_csv", "start_rt", "run_rt", "run_python"]
+__all__ = ["BUNDLE", "recording_csv", "simulator", "start_rt", "run_rt", "run_python"]

@@ -3,17 +3,15 @@ in both profiles: latency bookkeeping, safety limits, the device's answers and t
 import numpy as np
 import pytest
 
-from rt_util import BUNDLE, recording_csv, run_rt
+from rt_util import BUNDLE, recording_csv, run_rt, simulator
 from test_rt_uart import check_bookkeeping_and_limits
 from gaitcast.online.session_log import load_session
 
 
 @pytest.mark.parametrize("profile", ["legacy", "cubemars_v3"])
 def test_slcan_end_to_end(tmp_path, rt_exe, rt_env, profile):
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
-
     rec = recording_csv(tmp_path / "data")
-    sim = SimulatorProcess(tmp_path / "sim", SimOptions(link="can", faults=["--profile", profile]))
+    sim = simulator(tmp_path / "sim", "can", ["--profile", profile])
     try:
         r = run_rt(rt_exe, rt_env, "--bundle", BUNDLE, "--source", f"replay:{rec}", "--sink", sim.sink_spec,
                    "--link-option", f"profile={profile}", "--device-log", sim.target_log,

@@ -9,14 +9,12 @@ import time
 import numpy as np
 import pytest
 
-from rt_util import BUNDLE, recording_csv, run_python, run_rt, start_rt
+from rt_util import BUNDLE, recording_csv, run_python, run_rt, simulator, start_rt
 from gaitcast.online.session_log import COLUMNS, load_session
 
 
 def _sim(tmp_path, name, link="uart", faults=()):
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
-
-    return SimulatorProcess(tmp_path / name, SimOptions(link=link, faults=list(faults)))
+    return simulator(tmp_path / name, link, faults)
 
 
 def _limits():
