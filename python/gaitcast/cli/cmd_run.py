@@ -5,7 +5,15 @@ import sys
 import time
 from pathlib import Path
 
+from gaitcast.errors import ConfigError
+from gaitcast.online.report import write_report
+from gaitcast.online.session import OnlineSession
+from gaitcast.online.sinks import TargetSink
+from gaitcast.online.sources import open_source
+from gaitcast.online.steal_attribution import steal_note
+from gaitcast.runtime import Runtime
 from gaitcast.view.cli_args import add_view_option
+from gaitcast.view.launch import start_view
 
 
 def register(sub) -> None:
@@ -41,8 +49,6 @@ def register(sub) -> None:
 
 
 def _link_options(items) -> dict:
-    from gaitcast.errors import ConfigError
-
     out = {}
     for it in items:
         k, sep, v = it.partition("=")
@@ -59,8 +65,6 @@ def _link_options(items) -> dict:
 
 
 def print_summary(s: dict, out=sys.stdout) -> None:
-    from gaitcast.online.steal_attribution import steal_note
-
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
 
@@ -98,8 +102,6 @@ def run(args) -> int:
     log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
     view = None
     if args.view is not None:      # first: a port in use is an error before anything starts
-        from gaitcast.view.launch import start_view  # deferred: the view's server and numpy, only with --view
-
         view = start_view(log, args.view, args.view_public, print_fn=lambda m: print(m, flush=True))
     try:
         return _run(args, log)
@@ -109,13 +111,6 @@ def run(args) -> int:
 
 
 def _run(args, log: str) -> int:
-    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime)
-    from gaitcast.online.report import write_report
-    from gaitcast.online.session import OnlineSession
-    from gaitcast.online.sinks import TargetSink
-    from gaitcast.online.sources import open_source
-    from gaitcast.runtime import Runtime
-
     rt = Runtime(args.bundle)
     source = open_source(args.source, lsl_config=args.lsl_config)
     Path(log).mkdir(parents=True, exist_ok=True)
@@ -126,7 +121,7 @@ def _run(args, log: str) -> int:
         if spec == "can:virtual" or spec.startswith("can:virtual:"):
             # python-can's virtual bus lives inside one process: nothing outside this one could
             # answer on it, so the simulated actuator runs here, on a thread.
-            from gaitcast.apps.simulator import InProcessCanSimulator
+            from gaitcast.apps.simulator import InProcessCanSimulator  # deferred: an optional import probed at run time
 
             sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
             spec = sim.sink_spec
@@ -141,7 +136,7 @@ def _run(args, log: str) -> int:
                                 progress=None if args.quiet else (lambda line: print(line, flush=True)),
                                 meta={"command": " ".join(sys.argv)})
         if args.keep_cpus_awake:
-            from gaitcast.online.keep_awake import KeepAwake
+            from gaitcast.online.keep_awake import KeepAwake  # deferred: an optional import probed at run time
 
             awake = KeepAwake().start()
         print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "
