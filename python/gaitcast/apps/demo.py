@@ -26,6 +26,7 @@ from gaitcast.online.sinks import TargetSink
 from gaitcast.online.sources import ReplaySource
 from gaitcast.online.steal_attribution import steal_note
 from gaitcast.runtime import Runtime
+from gaitcast.view.launch import start_view
 
 
 @dataclass
@@ -83,7 +84,6 @@ def _offline(run, recs) -> dict:
     return accuracy(np.concatenate(p_all), np.concatenate(t_all))
 
 
-<<<<<<< HEAD
 def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none",
              view: str | None = None, view_public: bool = False) -> dict:
     """The demo; `view` ([HOST:]PORT) serves the live view of its session from the start (the page
@@ -94,8 +94,6 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
             shutil.rmtree(out / old)
     viewer = None
     if view is not None:
-        from gaitcast.view.launch import start_view  # deferred: the view's server, only with --view
-
         viewer = start_view(out / "session", view, view_public, print_fn=lambda m: print_fn(m, flush=True))
     try:
         return _run_demo(out, quick, link, print_fn, quantize)
@@ -105,23 +103,8 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
 
 
 def _run_demo(out, quick: bool, link: str, print_fn, quantize: str) -> dict:
-    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
-    from gaitcast.data import save_dataset
-    from gaitcast.data import synth
-    from gaitcast.training.export import export_run
-    from gaitcast.online.report import json_clean, write_report
-    from gaitcast.online.session import OnlineSession
-    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
-    from gaitcast.online.sinks import TargetSink
-    from gaitcast.online.sources import ReplaySource
-    from gaitcast.runtime import Runtime
-    from gaitcast.training.run import split_target, train_pipeline
-
-=======
-def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none") -> dict:
     from gaitcast.training.export import export_run  # deferred: torch (train extra)
     from gaitcast.training.run import split_target, train_pipeline  # deferred: torch (train extra)
->>>>>>> 8be551c8438a1e1e10fb2025926c673c248c5a60
     plan = QUICK if quick else FULL
     out.mkdir(parents=True, exist_ok=True)
     pr = Progress(8, print_fn)

@@ -1,7 +1,7 @@
 """`gaitcast demo [--quick] [--out DIR] [--link uart|can]`: the whole system, no hardware."""
 from __future__ import annotations
-from gaitcast.apps.demo import print_demo_summary, run_demo
 
+from gaitcast.apps.demo import print_demo_summary, run_demo
 from gaitcast.view.cli_args import add_view_option
 
 
@@ -27,13 +27,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-<<<<<<< HEAD
-    from gaitcast.apps.demo import print_demo_summary, run_demo
-
     s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize,
                  view=args.view, view_public=args.view_public)
-=======
-    s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize)
->>>>>>> 8be551c8438a1e1e10fb2025926c673c248c5a60
     print_demo_summary(s, args.out)
     return 0

@@ -1,9 +1,11 @@
 """`gaitcast report SESSION`: redraw report.md and the figures from a session log, or replay it
 in the view's page (`--view`)."""
 from __future__ import annotations
-from gaitcast.online.report import write_report
 
+from gaitcast.online.report import write_report
+from gaitcast.view.address import bind, parse_address, public_warning, url_of
 from gaitcast.view.cli_args import add_view_option
+from gaitcast.view.server import ReplayState, ViewServer
 
 
 def register(sub) -> None:
@@ -20,13 +22,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-<<<<<<< HEAD
     if args.view is not None:
         return _replay(args)
-    from gaitcast.online.report import write_report  # deferred: matplotlib, only to draw
-
-=======
->>>>>>> 8be551c8438a1e1e10fb2025926c673c248c5a60
     s = write_report(args.session, args.out)
     print(f"report: {s['targets']} targets, e2e p50 {s['e2e_p50_ms']:.3f} ms p99 {s['e2e_p99_ms']:.3f} ms, "
           f"lead time {s['lead_time_ms']:.2f} ms, missed deadlines {s['missed_deadlines']}, "
@@ -35,9 +32,6 @@ def run(args) -> int:
 
 
 def _replay(args) -> int:
-    from gaitcast.view.address import bind, parse_address, public_warning, url_of  # deferred: with the server
-    from gaitcast.view.server import ReplayState, ViewServer  # deferred: numpy and the server, only to serve
-
     host, port = parse_address(args.view, args.view_public)
     state = ReplayState(args.session)          # a bad folder fails before the port is taken
     sock = bind(host, port)

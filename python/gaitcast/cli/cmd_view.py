@@ -1,8 +1,9 @@
 """`gaitcast view SESSION_DIR`: the live view of a session another process is writing."""
 from __future__ import annotations
 
-from gaitcast.view.address import DEFAULT_PORT
+from gaitcast.view.address import DEFAULT_PORT, bind, parse_address, public_warning, url_of
 from gaitcast.view.cli_args import add_public_flag
+from gaitcast.view.server import LiveState, ViewServer
 
 
 def register(sub) -> None:
@@ -19,9 +20,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.view.address import bind, parse_address, public_warning, url_of  # deferred: with the server
-    from gaitcast.view.server import LiveState, ViewServer  # deferred: numpy and the server, only to serve
-
     host, port = parse_address(args.port, args.view_public, "--port")
     sock = bind(host, port, "--port")
     if public_warning(host):

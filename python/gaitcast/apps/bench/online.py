@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from gaitcast.apps.bench import _view_cost as view_cost
 from gaitcast.apps.bench._common import add_json_arg, write_json
 from gaitcast.apps.simulator import SimOptions, SimulatorProcess
 from gaitcast.data.synth import generate
@@ -129,17 +130,7 @@ def _machine(label: str) -> dict:
             f"load_avg_{label}": [round(v, 2) for v in load]}
 
 
-<<<<<<< HEAD
 def _session(rt, rec, args, folder: Path, viewed: bool = False) -> tuple[dict, dict, str]:
-    from gaitcast.online.keep_awake import KeepAwake
-    from gaitcast.online.session import OnlineSession
-    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
-    from gaitcast.online.sinks import TargetSink
-    from gaitcast.online.sources import ReplaySource
-
-=======
-def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
->>>>>>> 8be551c8438a1e1e10fb2025926c673c248c5a60
     sim = SimulatorProcess(folder / "device", SimOptions(link=args.link))   # the demo's simulator
     sink = viewers = None
     awake = KeepAwake().start() if args.keep_cpus_awake else None
@@ -150,9 +141,7 @@ def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
                                 meta={"command": "gaitcast " + " ".join(sys.argv[1:]), "recording": rec.key,
                                       "keep_cpus_awake": awake.cpus if awake else []})
         if viewed:
-            from gaitcast.apps.bench._view_cost import Viewers  # deferred: the view's server, only with --view
-
-            viewers = Viewers(folder / "session", args.duration)
+            viewers = view_cost.Viewers(folder / "session", args.duration)
         s = session.run()
         if awake is not None:
             s["keep_cpus_awake"] = {"cpus": awake.cpus, "running_at_end": awake.running}
@@ -169,17 +158,15 @@ def _session(rt, rec, args, folder: Path) -> tuple[dict, dict, str]:
 
 def _view_arms(rt, rec, args, folder: Path, first: dict) -> list[dict]:
     """The no-viewer session just run, then one with the view and viewers, then one without."""
-    from gaitcast.apps.bench._view_cost import arm_summary, arms as plan  # deferred: the view, only with --view
-
-    todo = plan(args.view_rounds)
-    arms = [arm_summary(todo[0][0], False, first, None)]
+    todo = view_cost.arms(args.view_rounds)
+    arms = [view_cost.arm_summary(todo[0][0], False, first, None)]
     for k, (name, viewed) in enumerate(todo[1:], start=1):
         sub = folder / f"{k}-{'viewed' if viewed else 'unviewed'}"
         for old in ("session", "device"):
             if (sub / old).is_dir():
                 shutil.rmtree(sub / old)
         s, _, _ = _session(rt, rec, args, sub, viewed=viewed)
-        arms.append(arm_summary(name, viewed, s, s.get("viewer_updates")))
+        arms.append(view_cost.arm_summary(name, viewed, s, s.get("viewer_updates")))
     return arms
 
 
@@ -281,10 +268,8 @@ def run(args) -> int:
     }
     _report(fig, s)
     if view_arms is not None:
-        from gaitcast.apps.bench._view_cost import report, verdict  # deferred: the view, only with --view
-
-        fig["view_cost"] = {"arms": view_arms, **verdict(view_arms)}
-        report(view_arms, fig["view_cost"])
+        fig["view_cost"] = {"arms": view_arms, **view_cost.verdict(view_arms)}
+        view_cost.report(view_arms, fig["view_cost"])
     if args.out:
         print(f"session log, device logs and report.md: {folder}")
     write_json(args.json, json_clean(fig))
