@@ -27,7 +27,7 @@ endif()
 
 if(GAITCAST_PYTHON)
   pybind11_add_module(_core MODULE bindings/module.cpp bindings/dsp.cpp bindings/ort.cpp
-                    bindings/runtime.cpp bindings/train_kernels.cpp)
+                    bindings/runtime.cpp bindings/safety_quality.cpp bindings/train_kernels.cpp)
   target_link_libraries(_core PRIVATE gaitcast_core gaitcast_warnings)
   install(TARGETS _core DESTINATION gaitcast)
 endif()

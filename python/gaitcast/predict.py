@@ -3,8 +3,8 @@
 
 Same windows (ending at L-1, L-1+S, ...), the same preprocessing chain (gaitcast.dsp), the training
 side's mask slice and activation filter (gaitcast.data.masks), the same bad-sample hold policy and
-the same safety rules as cpp/src/{sample_quality,safety,runtime}.cpp, so the three engines can be
-compared prediction by prediction.
+the runtime's own bad-sample scan and safety filter (cpp/src/{sample_quality,safety}.cpp through the
+binding), so the three engines can be compared prediction by prediction.
 """
 from __future__ import annotations
 
@@ -13,16 +13,15 @@ import numpy as np
 from gaitcast.errors import DataError
 from gaitcast import dsp
 from gaitcast.data.masks import activation_filter, mask_slice
+from gaitcast import _core
 from gaitcast.runtime import FLAGS, Runtime
 from pathlib import Path
 import csv
 import json
 
+_rt = _core.runtime
+
 FIELDS = ("sample_index", "angle_deg", "pattern", "mu", "sigma", "phase_start", "phase_end", "flags")
-
-
-def _flags():
-    return FLAGS
 
 
 def window_ends(n: int, L: int, S: int) -> np.ndarray:
@@ -30,64 +29,20 @@ def window_ends(n: int, L: int, S: int) -> np.ndarray:
 
 
 def bad_samples(raw: np.ndarray, quality: dict, fs: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Per sample: bad (n,) and, per kind, (n,) bool — as cpp/src/sample_quality.cpp scans them."""
-    raw = np.asarray(raw, np.float32)
-    n, C = raw.shape
-    nonfinite = ~np.isfinite(raw)
-    sat_level = quality.get("saturation_abs") or 0.0
-    saturated = (np.abs(raw) >= sat_level) & ~nonfinite if sat_level > 0 else np.zeros_like(nonfinite)
-    flat = np.zeros_like(nonfinite)
+    """Per sample: bad (n,) and, per kind, (n,) bool, from the runtime's own SampleQuality scan."""
+    raw = np.ascontiguousarray(raw, np.float32)
     flat_n = int(round((quality.get("flat_s") or 0.0) * fs))
-    eps = float(quality.get("flat_eps") or 0.0)
-    if flat_n > 0 and n > 1:
-        # Compared with the channel's last finite value (0 before any), a non-finite sample ends a run.
-        xf = np.where(nonfinite, np.nan, raw).astype(np.float64)
-        for c in range(C):
-            col = xf[:, c]
-            idx = np.where(np.isfinite(col), np.arange(n), -1)
-            np.maximum.accumulate(idx, out=idx)
-            filled = np.where(idx >= 0, col[np.maximum(idx, 0)], 0.0)
-            same = np.zeros(n, bool)
-            same[1:] = (np.abs(col[1:] - filled[:-1]) <= eps) & ~nonfinite[1:, c]
-            brk = np.where(~same, np.arange(n), 0)
-            np.maximum.accumulate(brk, out=brk)
-            run = np.arange(n) - brk  # consecutive `same` samples ending at i
-            flat[:, c] = same & (run + 1 >= flat_n)
-    kinds = {"NONFINITE_INPUT": nonfinite.any(1), "SATURATED": saturated.any(1), "FLAT": flat.any(1)}
-    bad = kinds["NONFINITE_INPUT"] | kinds["SATURATED"] | kinds["FLAT"]
-    return bad, kinds
+    per = _rt.sample_flags(raw, float(fs), flat_n, float(quality.get("flat_eps") or 0.0),
+                           float(quality.get("saturation_abs") or 0.0))
+    kinds = {k: (per & FLAGS[k]) > 0 for k in ("NONFINITE_INPUT", "SATURATED", "FLAT")}
+    return kinds["NONFINITE_INPUT"] | kinds["SATURATED"] | kinds["FLAT"], kinds
 
 
 def apply_safety(raw_angle: np.ndarray, hold: np.ndarray, safety: dict, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """(angle, flags) per prediction: cpp/src/safety.cpp in Python."""
-    F = _flags()
-    lo, hi = float(safety["min_angle_deg"]), float(safety["max_angle_deg"])
-    rate = float(safety["max_rate_deg_s"])
-    step = rate * dt if rate > 0 else 0.0
-    last = min(max(float(safety.get("hold_angle_deg", 0.0)), lo), hi)
-    have = False
-    out = np.zeros(len(raw_angle), np.float32)
-    fl = np.zeros(len(raw_angle), np.uint32)
-    for i, a in enumerate(np.asarray(raw_angle, np.float64)):
-        f = 0
-        if not np.isfinite(a):
-            f |= F["NONFINITE_OUTPUT"] | F["HELD"]
-            a = last
-        elif hold[i]:
-            f |= F["HELD"]
-            a = last
-        else:
-            if a < lo or a > hi:
-                a = min(max(a, lo), hi)
-                f |= F["CLAMPED"]
-            if step > 0 and have:
-                if a > last + step:
-                    a, f = last + step, f | F["RATE_LIMITED"]
-                elif a < last - step:
-                    a, f = last - step, f | F["RATE_LIMITED"]
-            last, have = a, True
-        out[i], fl[i] = a, f
-    return out, fl
+    """(angle, flags) per prediction from the runtime's own SafetyFilter (cpp/src/safety.cpp)."""
+    return _rt.safety_filter(np.asarray(raw_angle, np.float64), np.asarray(hold, bool),
+                             float(safety["min_angle_deg"]), float(safety["max_angle_deg"]),
+                             float(safety["max_rate_deg_s"]), float(safety.get("hold_angle_deg", 0.0)), float(dt))
 
 
 def offline_predict(manifest: dict, raw: np.ndarray, run_timing, run_model, batch: int = 256) -> dict:
@@ -135,7 +90,7 @@ def offline_predict(manifest: dict, raw: np.ndarray, run_timing, run_model, batc
         o = manifest.get("output", {})
         res["raw_angle_deg"][sl] = (o.get("angle_scale", 1.0) * angle + o.get("angle_offset", 0.0)).astype(np.float32)
     # Hold policy: trusted only when the whole window is clean (no bad sample in [e-L+1, e]).
-    F = _flags()
+    F = FLAGS
     bad, kinds = bad_samples(raw, manifest.get("quality") or {}, fs)
     last_bad = np.where(bad, np.arange(len(raw)), -1)
     np.maximum.accumulate(last_bad, out=last_bad)

@@ -56,9 +56,9 @@ def test_bad_config():
 
 
 def test_knee_angle_is_predictable_from_emg_envelopes(small_synth):
-    """Learnability: a ridge regression on causal EMG envelopes of the last second predicts the
+    """Learnability: the grid's ridge baseline on window features of the last second predicts the
     angle 50 ms ahead on a held-out trial of the same subject (the EMG drives timing and amplitude)."""
-    from gaitcast.data.learnability import ridge_r2
+    from gaitcast.evaluation.learnability import ridge_r2
 
     a, b = small_synth.select(subjects=["S02"]).recordings
     r2, rmse = ridge_r2(a, b)

@@ -32,9 +32,9 @@ def bn_input_stats(model, x, batch=32):
 
 
 def test_adapt_batchnorm_is_exact_over_unequal_batches(tiny_dataset, tiny_config):
-    from gaitcast.training import pipeline as P
+    from gaitcast.training import pipeline as pl
 
-    ws, _ = P.dataset_windowset(tiny_dataset.select(subjects=["S01"]), tiny_config(), "all", 0.0, 0)
+    ws, _ = pl.dataset_windowset(tiny_dataset.select(subjects=["S01"]), tiny_config(), "all", 0.0, 0)
     x = torch.from_numpy(ws.gather(np.arange(len(ws)))) * 2.0 + 1.0
     torch.manual_seed(0)
     model = build_model("adabn", ws.channels, ws.length)
@@ -82,13 +82,13 @@ def test_adabn_is_not_worse_than_the_training_mean(adabn_run):
 
 
 def test_adabn_source_model_holds_the_training_windows_statistics(tiny_dataset, tiny_config):
-    from gaitcast.training import pipeline as P
+    from gaitcast.training import pipeline as pl
 
     cfg = tiny_config(model={"name": "adabn"})
     ds = tiny_dataset.select(subjects=["S01", "S02"])
     run = train_pipeline(list(ds), [], cfg, progress=False)  # no target: the offline (source) model
     d = cfg["data"]
-    ws, _ = P.dataset_windowset(ds, cfg, "train", d["val_fraction"], d["max_windows"])
+    ws, _ = pl.dataset_windowset(ds, cfg, "train", d["val_fraction"], d["max_windows"])
     assert run.steps["main"]["windows"] == len(ws)
     x = torch.from_numpy(ws.gather(np.arange(len(ws))))
     for bn, (m, v) in zip(batchnorm_layers(run.model), bn_input_stats(run.model, x)):

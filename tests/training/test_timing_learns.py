@@ -6,7 +6,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 import gaitcast  # noqa: E402,F401
-from gaitcast.training import pipeline as P  # noqa: E402
+from gaitcast.training import pipeline as pl  # noqa: E402
 from gaitcast.training.steps import predict_phases, train_timing  # noqa: E402
 
 
@@ -17,9 +17,9 @@ def circular_mae(p, t):
 def test_timing_predictor_phase_error_is_far_below_chance(tiny_dataset, tiny_config):
     cfg = tiny_config(data={"max_windows": 120}, timing={"epochs": 4})
     train = tiny_dataset.select(subjects=["S01", "S02"])
-    tr, _ = P.dataset_windowset(train, cfg, "train", 0.2, 120)
-    va, _ = P.dataset_windowset(train, cfg, "val", 0.2, 120)
-    te, _ = P.dataset_windowset(tiny_dataset.select(subjects=["S03"]), cfg, "all", 0.0, 0)
+    tr, _ = pl.dataset_windowset(train, cfg, "train", 0.2, 120)
+    va, _ = pl.dataset_windowset(train, cfg, "val", 0.2, 120)
+    te, _ = pl.dataset_windowset(tiny_dataset.select(subjects=["S03"]), cfg, "all", 0.0, 0)
     model, _ = train_timing(tr, va, cfg, None, False, False)
     ph = predict_phases(model, te)
     assert circular_mae(ph[:, 0], te.phase_start) < 0.12

@@ -4,7 +4,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 import gaitcast  # noqa: E402,F401
-from gaitcast.training import pipeline as P  # noqa: E402
+from gaitcast.training import pipeline as pl  # noqa: E402
 from gaitcast.training.loop import StepSpec, fit  # noqa: E402
 from gaitcast.training.models import build_model  # noqa: E402
 from gaitcast.training.steps import Batcher, epoch_batches, main_loss  # noqa: E402
@@ -17,7 +17,7 @@ BASELINES = ["stcnn", "lstm", "tcn", "transformer", "timesnet", "adabn"]
 def windows(tiny_dataset, tiny_config):
     cfg = tiny_config(data={"max_windows": 16})
     ds = tiny_dataset.select(subjects=["S01", "S02"])
-    ws, masks_t = P.dataset_windowset(ds, cfg, "all", 0.0, 16)
+    ws, masks_t = pl.dataset_windowset(ds, cfg, "all", 0.0, 16)
     return ws, masks_t
 
 

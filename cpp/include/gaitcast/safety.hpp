@@ -7,10 +7,11 @@
 
 namespace gaitcast {
 
+// Defaults: gaitcast.limits.DEFAULT_LIMITS (a bundle always carries its own).
 struct SafetyLimits {
   double min_angle_deg = -5.0;
   double max_angle_deg = 120.0;
-  double max_rate_deg_s = 800.0;  // <= 0 disables the rate limit
+  double max_rate_deg_s = 600.0;  // <= 0 disables the rate limit
   double hold_angle_deg = 0.0;    // held before any safe angle exists (clamped to the limits)
 };
 

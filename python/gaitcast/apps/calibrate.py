@@ -101,7 +101,7 @@ def _write_stats_only(bundle: Path, out: Path, man: dict, mean, std, prov: dict)
 
 def _finetune(run_path, walk_rec, mean, std, out_run: Path, epochs: int | None, log):
     """Step 3 of the bundle's run on the calibration walk; returns the saved run folder."""
-    from gaitcast.training import pipeline as P  # deferred: torch (train extra)
+    from gaitcast.training import pipeline as pl  # deferred: torch (train extra)
     from gaitcast.training.run import load_run, save_run  # deferred: torch (train extra)
     from gaitcast.training.steps import train_main  # deferred: torch (train extra)
     import torch  # deferred: torch (train extra)
@@ -114,19 +114,19 @@ def _finetune(run_path, walk_rec, mean, std, out_run: Path, epochs: int | None, 
     cfg = json.loads(json.dumps(run.config))
     if epochs is not None:
         cfg["finetune"]["epochs"] = int(epochs)
-    item = P.prepare(walk_rec, run.design)
+    item = pl.prepare(walk_rec, run.design)
     if item.labels is None or len(getattr(item.labels, "cycles", [])) < 3:
         raise DataError("calibration: fewer than 3 gait cycles were found in the walk's knee angle; walk "
                         "steadily for the whole recording (or lengthen it with --walk-s)")
-    P.normalise(item, walk_rec, mean, std, run.design)
+    pl.normalise(item, walk_rec, mean, std, run.design)
     d = cfg["data"]
-    masks = P.subject_masks([item], run.fs, d["threshold"].lower(), int(d["mask_bins"]))
+    masks = pl.subject_masks([item], run.fs, d["threshold"].lower(), int(d["mask_bins"]))
     subjects = [CALIB_SUBJECT]
     masks_t = torch.from_numpy(masks[CALIB_SUBJECT][None].astype(np.float32))
-    tr = P.build_windowset([item], run.spec, run.fs, subjects, "train", float(d["val_fraction"]), 0)
-    va = P.build_windowset([item], run.spec, run.fs, subjects, "val", float(d["val_fraction"]), 0)
+    tr = pl.build_windowset([item], run.spec, run.fs, subjects, "train", float(d["val_fraction"]), 0)
+    va = pl.build_windowset([item], run.spec, run.fs, subjects, "val", float(d["val_fraction"]), 0)
     if len(tr) < 2:
-        tr, va = P.build_windowset([item], run.spec, run.fs, subjects, "all", 0.0, 0), va
+        tr, va = pl.build_windowset([item], run.spec, run.fs, subjects, "all", 0.0, 0), va
     if len(tr) < 2:
         raise DataError(f"calibration: the walk gives {len(tr)} labelled window(s); record a longer walk")
     scaler = (run.model.target_mean.detach().numpy().astype(np.float64),

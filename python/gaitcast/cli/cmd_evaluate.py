@@ -3,6 +3,8 @@ trials x seeds) into an experiment folder, resumably, locally or on a Dask clust
 results.json, results.csv and report.md (docs/evaluation.md)."""
 from __future__ import annotations
 
+import argparse
+
 import sys
 from gaitcast.evaluation import grid
 from gaitcast.evaluation.experiment import load_results, run_experiment
@@ -16,8 +18,6 @@ def _list(conv=str):
         try:
             return [conv(t) for t in items]
         except ValueError:
-            import argparse  # deferred: an optional import probed at run time
-
             raise argparse.ArgumentTypeError(f"expected a comma-separated list of {conv.__name__}, got {text!r}")
     return parse
 

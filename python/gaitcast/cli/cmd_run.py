@@ -5,6 +5,7 @@ import sys
 import time
 from pathlib import Path
 from gaitcast.errors import ConfigError
+from gaitcast.online.keep_awake import KeepAwake
 from gaitcast.online.report import write_report
 from gaitcast.online.session import OnlineSession
 from gaitcast.online.sinks import TargetSink
@@ -106,7 +107,7 @@ def run(args) -> int:
         if spec == "can:virtual" or spec.startswith("can:virtual:"):
             # python-can's virtual bus lives inside one process: nothing outside this one could
             # answer on it, so the simulated actuator runs here, on a thread.
-            from gaitcast.apps.simulator import InProcessCanSimulator  # deferred: an optional import probed at run time
+            from gaitcast.apps.simulator import InProcessCanSimulator  # deferred: the simulator, for can:virtual only
 
             sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
             spec = sim.sink_spec
@@ -121,8 +122,6 @@ def run(args) -> int:
                                 progress=None if args.quiet else (lambda line: print(line, flush=True)),
                                 meta={"command": " ".join(sys.argv)})
         if args.keep_cpus_awake:
-            from gaitcast.online.keep_awake import KeepAwake  # deferred: an optional import probed at run time
-
             awake = KeepAwake().start()
         print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "
               f"{args.sink}; log {log}", flush=True)

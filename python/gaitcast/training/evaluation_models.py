@@ -18,15 +18,11 @@ import torch
 from gaitcast.evaluation.runner import WORKER_THREADS_ENV
 
 from gaitcast.errors import ConfigError
+from gaitcast.training.config import load_config, merge
 from gaitcast.training.run import predict, train_pipeline
 
 
 def training_config(u: dict) -> dict:
-    try:
-        from gaitcast.training.config import load_config, merge  # deferred: an optional import probed at run time
-    except ImportError as exc:
-        raise ConfigError(f"the torch models need gaitcast.training ({exc}); install the train extra "
-                          "(pip install 'gaitcast[train]') or use --models ridge,mean") from exc
     cfg = load_config(None, copy.deepcopy(u.get("train") or {}))
     axes = {"model": {"name": u["model"]},
             "data": {"window_s": u["window_s"], "stride_s": u["stride_s"], "horizon_s": u["horizon_s"]},

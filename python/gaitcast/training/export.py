@@ -29,6 +29,8 @@ from gaitcast.bundle.quantize import (
 )
 from gaitcast.training.models.encoder import SLOPE
 from gaitcast.training.models.proposed import GaitModelExport
+from gaitcast.training.models.encoder import Encoder
+from gaitcast.training.run import load_run
 import copy
 import warnings
 
@@ -67,11 +69,6 @@ def onnx_friendly(module):
     is re-expressed with ops the TorchScript exporter can trace (the training side's polyphase
     ConvPool uses unfold, which it cannot) and ONNX Runtime runs fast at batch 1: see
     `_PhaseWindowEncoder`. Same parameters; export_models checks ONNX against the original."""
-    try:
-        from gaitcast.training.models.encoder import Encoder  # deferred: an optional import probed at run time
-    except ImportError:  # no training side: nothing to re-express
-        return module
-
     module = copy.deepcopy(module).eval()
     for name, child in list(module.named_modules()):
         if isinstance(child, Encoder):
@@ -290,11 +287,6 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
                quantize: str = "none", accuracy_recording=None) -> dict:
     """Export a run folder written by gaitcast.training (`load_run`) to a bundle; see export_models.
     data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check."""
-    try:
-        from gaitcast.training.run import load_run  # deferred: an optional import probed at run time
-    except ImportError as e:
-        raise BundleError(f"cannot read trained runs: {e} (install gaitcast with the 'train' extra: torch)") from e
-
     r = load_run(run)
     L, S, H = r.spec.samples(r.fs)
     timing, _ = r.export_modules()

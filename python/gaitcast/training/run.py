@@ -28,7 +28,7 @@ from gaitcast import dsp
 from gaitcast.data.windows import WindowSpec, window_starts, window_view
 from gaitcast.dsp import ChainDesign
 from gaitcast.evaluation.protocols import slice_recording
-from gaitcast.training import pipeline as P
+from gaitcast.training import pipeline as pl
 from gaitcast.training.config import load_config, model_name, to_toml, validate, window_spec
 from gaitcast.training.masking import activation_filter, mask_slices
 from gaitcast.training.models import Variant, build_model
@@ -143,7 +143,7 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
     train_recordings, calib_recordings = list(train_recordings), list(calib_recordings or ())
     if not train_recordings:
         raise DataError("no training recordings: training needs at least one subject besides the target")
-    channels, fs = P.check_compatible(train_recordings + calib_recordings)
+    channels, fs = pl.check_compatible(train_recordings + calib_recordings)
     csub = sorted({r.subject for r in calib_recordings})
     if len(csub) > 1:
         raise DataError(f"calibration recordings must come from one target subject, got {csub}")
@@ -155,7 +155,7 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
         torch.set_num_threads(threads)
     spec = window_spec(cfg)
     L = spec.samples(fs)[0]
-    design = P.chain_design(cfg, fs)
+    design = pl.chain_design(cfg, fs)
     d = cfg["data"]
     out = Path(out) if out is not None else None
     if out is not None:
@@ -164,18 +164,18 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
         (out / "config.toml").write_text(to_toml(cfg))
 
     log(f"preprocessing {len(train_recordings)} training + {len(calib_recordings)} calibration recording(s)")
-    tr_items = [P.prepare(r, design) for r in train_recordings]
-    ca_items = [P.prepare(r, design, angle_only_ok=True) for r in calib_recordings]
+    tr_items = [pl.prepare(r, design) for r in train_recordings]
+    ca_items = [pl.prepare(r, design, angle_only_ok=True) for r in calib_recordings]
     warns: list[str] = []
-    no_cycle = [it.key for it in ca_items if not P.has_cycles(it)]
+    no_cycle = [it.key for it in ca_items if not pl.has_cycles(it)]
     if no_cycle:
         warns.append(f"calibration recording(s) {', '.join(no_cycle)} hold no complete gait cycle: their "
                      "windows are labelled with the angle only (G, mu, sigma and phases are per-cycle "
                      "quantities), and they add nothing to the target's mask")
-    stats = P.subject_stats(tr_items + ca_items, fs)
-    masks = P.subject_masks(tr_items + ca_items, fs, d["threshold"].lower(), int(d["mask_bins"]))
+    stats = pl.subject_stats(tr_items + ca_items, fs)
+    masks = pl.subject_masks(tr_items + ca_items, fs, d["threshold"].lower(), int(d["mask_bins"]))
     for it, r in zip(tr_items + ca_items, train_recordings + calib_recordings):
-        P.normalise(it, r, *stats[r.subject], design)
+        pl.normalise(it, r, *stats[r.subject], design)
     subjects = list(dict.fromkeys([r.subject for r in train_recordings + calib_recordings]))
     train_subjects = list(dict.fromkeys(r.subject for r in train_recordings))
     if target in masks:
@@ -189,8 +189,8 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
                          f"the {'one passed in (target_mask)' if target_mask is not None else 'training subjects average'}")
     masks_t = torch.from_numpy(np.stack([masks.get(s, run_mask) for s in subjects]).astype(np.float32))
     vf, cap = float(d["val_fraction"]), int(d["max_windows"])
-    train_ws = P.build_windowset(tr_items, spec, fs, subjects, "train", vf, cap)
-    val_ws = P.build_windowset(tr_items, spec, fs, subjects, "val", vf, cap)
+    train_ws = pl.build_windowset(tr_items, spec, fs, subjects, "train", vf, cap)
+    val_ws = pl.build_windowset(tr_items, spec, fs, subjects, "val", vf, cap)
     if len(train_ws) < 2:
         raise DataError(f"only {len(train_ws)} training window(s) with labels: recordings are too short for "
                         f"{spec.window_s:g} s windows plus the validation split; use longer recordings or "
@@ -225,7 +225,7 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
         torch.save(model.state_dict(), out / "model_offline.pt")
     if ca_items and cfg["finetune"]["epochs"] > 0:
         if name == "adabn":
-            seen = adapt_batchnorm(model, P.unlabelled_batches(ca_items, spec, fs, bs))
+            seen = adapt_batchnorm(model, pl.unlabelled_batches(ca_items, spec, fs, bs))
             log(f"step 3: AdaBN statistics on all {seen} calibration windows of {target}")
             steps["finetune"] = {"adabn_windows": seen}
         else:
@@ -266,10 +266,10 @@ def _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler, ang
                      "kept (record a longer calibration walk or raise finetune.calib_fraction; "
                      "finetune.min_cycles = 0 fine-tunes on what there is)")
         return {"skipped": True, "cycles": cycles, "min_cycles": need}
-    cal_tr = P.build_windowset(ca_items, spec, fs, subjects, "train", vf, cap)
-    cal_va = P.build_windowset(ca_items, spec, fs, subjects, "val", vf, cap)
+    cal_tr = pl.build_windowset(ca_items, spec, fs, subjects, "train", vf, cap)
+    cal_va = pl.build_windowset(ca_items, spec, fs, subjects, "val", vf, cap)
     if len(cal_tr) < 2:
-        cal_tr, cal_va = P.build_windowset(ca_items, spec, fs, subjects, "all", 0.0, cap), cal_va.subset([])
+        cal_tr, cal_va = pl.build_windowset(ca_items, spec, fs, subjects, "all", 0.0, cap), cal_va.subset([])
     needs_cycles = any(bool(getattr(model, k, False)) for k in ("decouple", "predict_activation",
                                                                  "activation_filter"))
     labels = "cycles"
@@ -431,7 +431,7 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
     cfg = config if config is not None else load_config()
     validate(cfg)
     train_recordings, calib_recordings = list(train_recordings), list(calib_recordings or ())
-    channels, fs = P.check_compatible(train_recordings + calib_recordings)
+    channels, fs = pl.check_compatible(train_recordings + calib_recordings)
     spec = window_spec(cfg)
     L, _, H = spec.samples(fs)
     d = cfg["data"]
@@ -440,12 +440,12 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
     def count(recs, which, frac, angle_only_ok=False):
         n = 0
         for r in recs:
-            lab = P.prepare_labels(r, angle_only_ok)
+            lab = pl.prepare_labels(r, angle_only_ok)
             st = window_starts(r.emg.shape[0], fs, spec, lab.valid)
             if which != "all":
-                tr, va = P.split_starts(st, r.emg.shape[0], L, H, frac)
+                tr, va = pl.split_starts(st, r.emg.shape[0], L, H, frac)
                 st = tr if which == "train" else va
-            n += P.thin(np.arange(st.size), cap).size
+            n += pl.thin(np.arange(st.size), cap).size
         return n
 
     name = model_name(cfg)
@@ -466,7 +466,7 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
             L_, S, _ = spec.samples(fs)
             n = sum(max(0, (r.emg.shape[0] - L_) // S + 1) for r in calib_recordings)
             steps["finetune"] = {"adabn_windows": n}
-        elif (cycles := sum(P.prepare_labels(r, True).n_cycles for r in calib_recordings)) < \
+        elif (cycles := sum(pl.prepare_labels(r, True).n_cycles for r in calib_recordings)) < \
                 (need := int(cfg["finetune"]["min_cycles"])):
             steps["finetune"] = {"skipped": True, "cycles": cycles, "min_cycles": need}
             notes.append(f"finetune: the calibration part holds {cycles} complete gait cycle(s), fewer than "

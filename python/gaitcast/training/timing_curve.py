@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 from gaitcast.data import load_dataset
-from gaitcast.training import pipeline as P, steps as St
+from gaitcast.training import pipeline as pl, steps as St
 from gaitcast.training.config import load_config
 from gaitcast.training.loop import fit
 
@@ -32,9 +32,9 @@ def curve(ds, test: str, max_windows: int, epochs: int, batch_size: int = 512, t
     torch.set_num_threads(threads)
     vf = float(cfg["data"]["val_fraction"])
     train = ds.select(subjects=[s for s in ds.subjects() if s != test])
-    tr, _ = P.dataset_windowset(train, cfg, "train", vf, max_windows)
-    va, _ = P.dataset_windowset(train, cfg, "val", vf, max_windows)
-    te, _ = P.dataset_windowset(ds.select(subjects=[test]), cfg, "all", 0.0, 100)
+    tr, _ = pl.dataset_windowset(train, cfg, "train", vf, max_windows)
+    va, _ = pl.dataset_windowset(train, cfg, "val", vf, max_windows)
+    te, _ = pl.dataset_windowset(ds.select(subjects=[test]), cfg, "all", 0.0, 100)
     per_epoch = len(St.epoch_batches(len(tr), batch_size, None, False))
     rows: list[dict] = []
     t0 = time.monotonic()

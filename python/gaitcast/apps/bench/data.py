@@ -11,7 +11,7 @@ import time
 
 from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
 from gaitcast.data import detect_activation, gait_labels, principal_mask
-from gaitcast.data.learnability import ridge_r2
+from gaitcast.evaluation.learnability import ridge_r2
 from gaitcast.data.masks import rectified
 from gaitcast.data.synth import generate
 

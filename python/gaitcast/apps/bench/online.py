@@ -98,7 +98,6 @@ def _reference_hops(bundle, emg, hops: int, cpu) -> dict:
     try:
         n = emg.shape[0]
         if n < L + 2 * S:
-            from gaitcast.errors import ConfigError  # deferred: an optional import probed at run time
             raise ConfigError(f"the recording has {n} samples, fewer than one window + 2 strides ({L + 2 * S})")
         rt.process(emg[:L + 4 * S])                       # warm-up (first inferences allocate)
         ns, pos = [], L + 4 * S

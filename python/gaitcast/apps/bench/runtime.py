@@ -19,6 +19,7 @@ from gaitcast.data.masks import activation_filter, mask_slice
 from gaitcast.errors import ConfigError
 from gaitcast.predict import recording_for_bundle, runtime_predict
 from gaitcast.runtime import Runtime
+from gaitcast.data.synth import generate
 import json
 import numpy as np
 import os
@@ -78,7 +79,6 @@ def _make_bundle(tmp, C: int, fs: float, raw, quantize: str = "none"):
 
 def _raw(C: int, fs: float, seconds: float = 30.0):
     try:
-        from gaitcast.data.synth import generate  # deferred: an optional import probed at run time
 
         ds = generate(subjects=1, speeds=(3.0,), trials=1, duration_s=seconds, emg_fs=fs, seed=0,
                       channels=("RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL")[:C])

@@ -121,7 +121,7 @@ def run(args) -> int:
 
 def _pipeline(model, stepper, B, C, L, steps, _):
     """Training steps fed by the real pipeline vs by random tensors, interleaved."""
-    from gaitcast.training import pipeline as P  # deferred: torch (train extra)
+    from gaitcast.training import pipeline as pl  # deferred: torch (train extra)
     from gaitcast.training.config import load_config  # deferred: torch (train extra)
     from gaitcast.training.steps import Batcher, epoch_batches  # deferred: torch (train extra)
     import torch  # deferred: torch (train extra)
@@ -135,7 +135,7 @@ def _pipeline(model, stepper, B, C, L, steps, _):
         warnings.simplefilter("ignore")
         ds = generate(subjects=2, speeds=(3.0,), trials=1, duration_s=30 + B * 0.05 * (steps + 2) / 2,
                       channels=chans, seed=1)
-    ws, masks_t = P.dataset_windowset(ds, cfg)
+    ws, masks_t = pl.dataset_windowset(ds, cfg)
     batcher = Batcher(ws, masks_t, True, None, use_filter=True, predict_mask=True, perturb=0.05)
     rng = np.random.default_rng(0)
     idx_all = epoch_batches(len(ws), B, rng)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gaitcast.data import load_dataset
 from gaitcast.clock import host_us, sleep_until_us
 from gaitcast.online.errors import SourceError
 from gaitcast.online.sources.base import SampleBlock, Source
@@ -30,10 +31,6 @@ class ReplayFaults:
 
 def load_recording(path, key: str | None = None):
     """One recording from any dataset path gaitcast reads; `key` is SUBJECT/TRIAL."""
-    try:
-        from gaitcast.data import load_dataset  # deferred: an optional import probed at run time
-    except ImportError:  # the data package's loader front door is not there yet
-        from gaitcast.data.native import load_native as load_dataset  # deferred: an optional import probed at run time
     ds = load_dataset(path)
     recs = list(ds)
     if not recs:
