@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import warnings
 
-from gaitcast.cli._dataset_args import add_format_arg
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
 from gaitcast.data import gait_labels, load_dataset, subject_mask
 from gaitcast.data.plots import plot_decoupling, plot_mask
 from gaitcast.errors import DataError
@@ -32,7 +32,7 @@ def register(sub) -> None:
 def _info(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ds = load_dataset(args.path, args.format)
+        ds = load_dataset(args.path, **dataset_options(args))
         print(f"{args.path}: {len(ds)} recording(s), {len(ds.subjects())} subject(s): {', '.join(ds.subjects())}")
         print(f"{'recording':<24}{'channels':<28}{'emg Hz':>8}{'angle Hz':>9}{'km/h':>6}{'dur s':>8}"
               f"{'strides':>8}{'stride s':>11}  notes")
@@ -56,7 +56,7 @@ def _info(args) -> int:
 
 
 def _plot(args) -> int:
-    ds = load_dataset(args.path, args.format)
+    ds = load_dataset(args.path, **dataset_options(args))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     subjects = args.subject or ds.subjects()[:1]

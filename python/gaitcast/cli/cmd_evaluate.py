@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
+
 import sys
 from gaitcast.evaluation import grid
 from gaitcast.evaluation.experiment import load_results, run_experiment
@@ -26,7 +28,7 @@ def register(sub) -> None:
     p = sub.add_parser("evaluate", help="run an evaluation grid and write results.json + report.md",
                        description=__doc__)
     p.add_argument("--data", help="dataset (native folder, UCI folder/file, CSV, C3D)")
-    p.add_argument("--format", help="dataset format if not detected")
+    add_format_arg(p)
     p.add_argument("--out", required=True, help="experiment folder (created; re-running resumes it)")
     p.add_argument("--grid", metavar="TOML", help="grid declaration ([grid] table); options below override it")
     p.add_argument("--protocol", choices=("loso", "trials"))
@@ -70,7 +72,9 @@ def run(args) -> int:
     keys = ("data", "format", "protocol", "target_trials", "models", "variants", "thresholds", "subjects",
             "seeds", "epochs", "calib_fraction", "gap_s", "folds", "window_s", "stride_s", "horizon_s",
             "reference")
-    spec = grid.make_spec(toml, **{k: getattr(args, k) for k in keys})
+    opts = {k: v for k, v in dataset_options(args).items() if k != "format" and v}
+    spec = grid.make_spec(toml, **{k: getattr(args, k) for k in keys},
+                          data_options={**toml.get("data_options", {}), **opts} or None)
     results, summary = run_experiment(spec, args.out, backend=args.backend, workers=args.workers,
                                       scheduler=args.scheduler, threads=args.threads, quiet=args.quiet,
                                       retry_failed=not args.no_retry_failed, collect_only=args.collect)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
 from gaitcast.data.loaders import load_dataset, pick_recording
 from gaitcast.errors import ConfigError
 from pathlib import Path
@@ -17,6 +18,7 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing bundle")
     p.add_argument("--data", help="a dataset at the run's rate: real windows for the ONNX-vs-torch check and, "
                                   "with --quantize, the recording whose true angle measures the accuracy cost")
+    add_format_arg(p)
     p.add_argument("--recording", help="SUBJECT/TRIAL in --data for those checks (default: the first recording of "
                                        "the run's target subject, else the first)")
     p.add_argument("--min-angle", type=float, help="joint limit, deg (default -5)")
@@ -57,7 +59,7 @@ def run(args) -> int:
 
         target = json.loads((Path(args.run) / "run.json").read_text()).get("target") \
             if (Path(args.run) / "run.json").is_file() else None
-        rec = _recording(load_dataset(args.data), args.recording, target)
+        rec = _recording(load_dataset(args.data, **dataset_options(args)), args.recording, target)
         raw = rec.emg
     elif args.recording:
         raise ConfigError("--recording needs --data")

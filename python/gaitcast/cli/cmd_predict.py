@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from gaitcast import predict
 from gaitcast.bundle.manifest import read_manifest
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
 from gaitcast.data.loaders import load_dataset, pick_recording
 from gaitcast.errors import BundleError, ConfigError
 
@@ -18,6 +19,7 @@ def register(sub) -> None:
                        description=__doc__.split("\n\n")[1] if __doc__ else None)
     p.add_argument("--bundle", required=True, help="bundle folder (gaitcast export)")
     p.add_argument("--data", required=True, help="a recording or dataset (any supported format)")
+    add_format_arg(p)
     p.add_argument("--recording", help="SUBJECT/TRIAL to use when --data holds several (default: the first)")
     p.add_argument("--engine", choices=("cpp", "onnx", "torch"), default="cpp")
     p.add_argument("--run", help="trained run for --engine torch (default: the bundle's provenance run)")
@@ -31,7 +33,7 @@ def register(sub) -> None:
 def run(args) -> int:
     bundle = Path(args.bundle)
     man = read_manifest(bundle)  # the runtime's own checks, for every engine
-    rec = pick_recording(load_dataset(args.data), args.recording)
+    rec = pick_recording(load_dataset(args.data, **dataset_options(args)), args.recording)
     raw = predict.recording_for_bundle(rec, man)
     if args.engine == "cpp":
         block = args.block

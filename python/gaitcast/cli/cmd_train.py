@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
 from gaitcast.data import load_dataset
 from gaitcast.errors import ConfigError
 from pathlib import Path
@@ -14,7 +15,7 @@ def register(sub) -> None:
                        "subject is held out: the others train steps 1-2, the start of its data fine-tunes "
                        "(step 3), the rest is left unseen for testing.")
     p.add_argument("--data", required=True, help="dataset: native folder, UCI file/folder, CSV or C3D")
-    p.add_argument("--format", default=None, help="dataset format (default: detected)")
+    add_format_arg(p)
     p.add_argument("--out", required=True, help="run folder to write (created)")
     p.add_argument("--config", help="TOML file overriding training/defaults.toml")
     p.add_argument("--model", help="proposed, stcnn (baseline), lstm, tcn, transformer, timesnet, adabn")
@@ -53,7 +54,7 @@ def run(args) -> int:
     if out.exists() and any(out.iterdir()) and not (args.resume or args.dry_run):
         raise ConfigError(f"run folder {out} already exists and is not empty; choose a new --out, "
                           "or pass --resume to continue it")
-    ds = load_dataset(args.data, format=args.format)
+    ds = load_dataset(args.data, **dataset_options(args))
     if args.subjects:
         ds = ds.select(subjects=[s.strip() for s in args.subjects.split(",") if s.strip()])
     log = (lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))

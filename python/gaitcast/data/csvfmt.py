@@ -5,7 +5,8 @@
     0.000,0.012,-0.003,0.008,0.001,4.2
 
 EMG columns are named by muscle code; the knee angle column is `knee` (or `knee_angle`), degrees,
-flexion positive, on the same rows as the EMG. The rate is the `fs` comment or 1 / the median step
+flexion positive, on the same rows as the EMG. Other labs' spellings (`time_s`, `knee_flex_deg`,
+`EMG_RF`, `R_RF`, ...) are recognised, and anything else mapped explicitly (gaitcast.data.columns). The rate is the `fs` comment or 1 / the median step
 of a `time` column (seconds). An empty knee field is NaN (reported); an empty EMG field is an error.
 """
 from __future__ import annotations
@@ -15,14 +16,20 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitcast.data.recording import MUSCLES, Dataset, Recording
+from gaitcast.data.columns import name_from, parse_mapping, resolve
+from gaitcast.data.recording import Dataset, Recording
 from gaitcast.errors import DataError
 from gaitcast.data.labels import angle_on_emg_timeline
 
-KNEE_COLUMNS = ("knee", "knee_angle", "knee_deg")
 
 
-def read_csv_file(path, fs: float | None = None) -> Recording:
+def read_csv_file(path, fs: float | None = None, columns=None, subject_from: str | None = None,
+                  trial_from: str | None = None) -> Recording:
+    """One CSV recording. `columns`: an explicit mapping (gaitcast.data.columns.parse_mapping) on
+    top of the recognised spellings; `subject_from`/`trial_from`: regular expressions on the file
+    name for files without comment lines."""
+    if isinstance(columns, str):
+        columns = parse_mapping(columns)
     path = Path(path)
     try:
         lines = path.read_text(encoding="utf-8-sig", errors="replace").splitlines()
@@ -37,18 +44,8 @@ def read_csv_file(path, fs: float | None = None) -> Recording:
     if i >= len(lines):
         raise DataError(f"{path}: no header row (expected e.g. 'time,RF,BF,knee')")
     cols = [c.strip() for c in lines[i].split(",")]
-    lower = [c.lower() for c in cols]
-    knee = [j for j, c in enumerate(lower) if c in KNEE_COLUMNS]
-    if len(knee) != 1:
-        raise DataError(f"{path}: need exactly one knee-angle column named {' or '.join(KNEE_COLUMNS)}; "
-                        f"header is {cols}")
-    tcol = lower.index("time") if "time" in lower else None
-    emg_idx = [j for j in range(len(cols)) if j not in knee and j != tcol]
-    names = [cols[j].upper() for j in emg_idx]
-    unknown = [cols[j] for j in emg_idx if cols[j].upper() not in MUSCLES]
-    if unknown:
-        raise DataError(f"{path}: column(s) {unknown} are neither 'time', a knee column nor a muscle "
-                        f"code ({', '.join(MUSCLES)})")
+    cm = resolve(cols, columns, str(path))
+    knee, tcol, emg_idx, names = [cm.knee], cm.time, list(cm.emg), list(cm.channels)
     body = lines[i + 1:]
     while body and not body[-1].strip():
         body.pop()
@@ -80,16 +77,21 @@ def read_csv_file(path, fs: float | None = None) -> Recording:
         raise DataError(f"{path}: unknown sampling rate: add a 'time' column (s) or a '# fs=1000' line")
     speed = float(meta["speed_kmh"]) if "speed_kmh" in meta else None
     return Recording(emg.astype(np.float32), rate, data[:, knee[0]], rate, tuple(names),
-                     meta.get("subject", path.stem), meta.get("trial", "1"), speed,
+                     meta.get("subject") or name_from(subject_from, path.stem, "subject") or path.stem,
+                     meta.get("trial") or name_from(trial_from, path.stem, "trial") or "1", speed,
                      {"source": str(path), "format": "csv"})
 
 
-def load_csv(path, fs: float | None = None) -> Dataset:
+def load_csv(path, fs: float | None = None, columns=None, subject_from: str | None = None,
+             trial_from: str | None = None) -> Dataset:
     p = Path(path)
     files = [p] if p.is_file() else sorted(p.glob("*.csv"))
     if not files:
         raise DataError(f"{p}: no .csv files")
-    return Dataset([read_csv_file(f, fs) for f in files], {"source": str(p), "format": "csv"})
+    if isinstance(columns, str):
+        columns = parse_mapping(columns)
+    return Dataset([read_csv_file(f, fs, columns, subject_from, trial_from) for f in files],
+                   {"source": str(p), "format": "csv"})
 
 
 def write_csv(rec: Recording, path) -> Path:

@@ -50,20 +50,28 @@ def detect_format(path) -> str:
     raise DataError(f"{p}: unrecognised file type; name the format with --format native|uci|csv|c3d")
 
 
-def load_dataset(path, format: str | None = None, **options) -> Dataset:
-    """Load a dataset of any supported format (see module docstring); `options` go to the loader."""
+def load_dataset(path, format: str | None = None, *, columns=None, subject_from: str | None = None,
+                 trial_from: str | None = None, **options) -> Dataset:
+    """Load a dataset of any supported format (see module docstring); `options` go to the loader.
+    `columns` ('knee=KneeFlex,BF=HAM' or a parsed mapping), `subject_from` and `trial_from` (regular
+    expressions on file names) are for CSV files, whose headers and names labs write their own way."""
     p = Path(path)
     fmt = (format or detect_format(p)).lower()
     if fmt not in FORMATS:
         raise DataError(f"unknown format {format!r}; choose one of {', '.join(FORMATS)}")
     if not p.exists():
         raise DataError(f"{p}: no such file or folder")
+    given = [f"--{n}" for n, v in (("columns", columns), ("subject-from", subject_from),
+                                   ("trial-from", trial_from)) if v]
+    if given and fmt != "csv":
+        raise DataError(f"{' and '.join(given)} apply to CSV files; {p} is {fmt}, whose files name their "
+                        "channels and recordings themselves")
     if fmt == "native":
         return load_native(p.parent if p.is_file() else p)
     if fmt == "uci":
         return load_uci(p, **options)
     if fmt == "csv":
-        return load_csv(p, **options)
+        return load_csv(p, columns=columns, subject_from=subject_from, trial_from=trial_from, **options)
     return load_c3d(p, **options)
 
 

@@ -27,13 +27,12 @@ EXTREMA_FRACTION = 0.05  # "near a peak/valley": within 5 % of the cycle's durat
 _DATA_CACHE: dict = {}
 
 
-def load(path: str, fmt: str | None):
+def load(path: str, fmt: str | None, options: dict | None = None):
     """The dataset at `path`, loaded once per process."""
-    key = (str(path), fmt)
+    key = (str(path), fmt, tuple(sorted((options or {}).items())))
     if key not in _DATA_CACHE:
-
         _DATA_CACHE.clear()  # one dataset per worker at a time: bounded memory
-        _DATA_CACHE[key] = load_dataset(path, format=fmt)
+        _DATA_CACHE[key] = load_dataset(path, format=fmt, **(options or {}))
     return _DATA_CACHE[key]
 
 
@@ -164,7 +163,7 @@ def execute(u: dict, work_dir: str | None = None) -> dict:
     t0 = time.perf_counter()
     logs: list[str] = []
     try:
-        ds = load(u["data"], u.get("format"))
+        ds = load(u["data"], u.get("format"), u.get("data_options"))
         split = split_of(ds, u)
         mask, source = (None, None)
         if uses_mask(u["model"], u["variant"]):

@@ -22,7 +22,7 @@ def run_experiment(spec: grid.GridSpec, out, backend: str = "local", workers: in
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ds = load_dataset(spec.data, format=spec.format)
+    ds = load_dataset(spec.data, format=spec.format, **spec.data_options)
     fp = grid.fingerprint(ds)
     units = grid.expand(spec, ds, fp)
     if not units:

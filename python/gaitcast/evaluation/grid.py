@@ -31,6 +31,7 @@ THRESHOLDS = ("q1", "mean", "q3")
 class GridSpec:
     data: str = ""
     format: str | None = None
+    data_options: dict = field(default_factory=dict)  # load_dataset options: columns, subject_from, trial_from
     protocol: str = "loso"
     models: list = field(default_factory=lambda: ["proposed", "baseline"])
     variants: list = field(default_factory=lambda: ["ABC"])
@@ -167,6 +168,8 @@ def _expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
                                  "model": model, "variant": v, "threshold": t, "target_trials": k,
                                  "seed": seed, "epochs": spec.epochs, "train": dict(spec.train),
                                  "fold": fold, "target": target}
+                            if spec.data_options:   # only when given: earlier units keep their hashes
+                                u["data_options"] = dict(spec.data_options)
                             h = unit_hash(u)
                             if h not in seen:  # collapsed axes give the same unit twice
                                 seen.add(h)

@@ -14,6 +14,7 @@ from pathlib import Path
 from gaitcast.apps.bench._common import add_json_arg, pin_one_core, write_json
 from gaitcast import dsp
 from gaitcast.bundle.quantize import pooled_accuracy_cost, weight_bytes
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
 from gaitcast.data.loaders import load_dataset, pick_recording
 from gaitcast.data.masks import activation_filter, mask_slice
 from gaitcast.errors import ConfigError
@@ -39,6 +40,7 @@ def register(sub) -> None:
     p.add_argument("--run", help="measure a trained run (exported here) instead of random weights")
     p.add_argument("--data", help="a recording (dataset) to feed; with --run and --quantize its knee angle gives "
                                   "the accuracy cost (RMSE of float32 vs quantised against the true angle)")
+    add_format_arg(p)
     p.add_argument("--recording", help="SUBJECT/TRIAL in --data (default: the first); a SUBJECT alone: latency on its "
                                        "first trial, the accuracy cost pooled over all its trials")
     p.add_argument("--quantize", nargs="+", choices=("int8", "w8"), default=[], metavar="KIND",
@@ -169,7 +171,7 @@ def run(args) -> int:
     rec = test_recs = None
     if args.data:
 
-        ds = load_dataset(args.data)
+        ds = load_dataset(args.data, **dataset_options(args))
         if args.recording and "/" not in args.recording:
             test_recs = [r for r in ds.recordings if r.subject == args.recording]
             if not test_recs:
