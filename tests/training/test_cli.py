@@ -23,7 +23,12 @@ def test_train_cli_runs_steps_1_to_3(tmp_path, tiny_folder, capsys):
                "--variant", "A,B,C", "--seed", "3", "--quiet", *TINY_SET])
     assert rc == 0
     printed = capsys.readouterr().out
-    assert "timing:" in printed and "main:" in printed and "finetune:" in printed
+    # It ends with what a user wants to know: accuracy on the target's held-out part, beside the
+    # mean predictor's (not the raw step dictionaries).
+    assert "held-out S03" in printed and "timing:" not in printed
+    import re
+    rows = dict(re.findall(r"^  (model|mean predictor)\s+RMSE\s+([0-9.]+) deg", printed, re.M))
+    assert set(rows) == {"model", "mean predictor"} and all(float(v) > 0 for v in rows.values())
     meta = json.loads((out / "run.json").read_text())
     assert meta["target"] == "S03" and meta["model"]["variant"] == "A,B,C"
     cfg = (out / "config.toml").read_text()

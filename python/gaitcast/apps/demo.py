@@ -72,15 +72,8 @@ def _config(plan: DemoPlan, model: str, target: str):
 
 def _offline(run, recs) -> dict:
     """Accuracy of a trained run on the held-out subject's test recordings (eqs. 10-12)."""
-    from gaitcast.training.run import predict  # deferred: torch (train extra)
-    p_all, t_all = [], []
-    for rec in recs:
-        pr = predict(run, rec)
-        truth = angle_on_emg_timeline(rec)
-        ok = pr["label_index"] < truth.size
-        p_all.append(pr["angle"][ok])
-        t_all.append(truth[pr["label_index"][ok]])
-    return accuracy(np.concatenate(p_all), np.concatenate(t_all))
+    from gaitcast.training.run import held_out_accuracy  # deferred: torch (train extra)
+    return held_out_accuracy(run, recs, recs)["model"]
 
 
 def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none") -> dict:

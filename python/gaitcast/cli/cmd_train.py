@@ -36,7 +36,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from gaitcast.training.config import load_config, parse_set, to_toml  # deferred: torch (train extra)
-    from gaitcast.training.run import plan, split_target, train_pipeline  # deferred: torch (train extra)
+    from gaitcast.training.run import held_out_accuracy, plan, split_target, train_pipeline  # deferred: torch (train extra)
     over = parse_set(args.set)
     if args.model:
         over.setdefault("model", {})["name"] = args.model
@@ -71,8 +71,16 @@ def run(args) -> int:
         print(to_toml(cfg))
         return 0
     run_ = train_pipeline(train, calib, cfg, out=out, resume=args.resume, progress=not args.quiet, log=log)
-    for step, res in run_.steps.items():
-        print(f"{step}: {res}")
+    if not args.quiet:
+        for step, res in run_.steps.items():
+            print(f"  {step}: " + ", ".join(f"{k} {v}" for k, v in res.items() if not isinstance(v, (list, dict))),
+                  file=sys.stderr)
+    if target and test:
+        acc = held_out_accuracy(run_, test, train)
+        m, b = acc["model"], acc["mean_predictor"]
+        print(f"held-out {target} ({acc['n_windows']} windows of {len(test)} recording(s)):")
+        print(f"  model           RMSE {m['rmse']:6.2f} deg  NRMSE {m['nrmse']:.3f}  R2 {m['r2']:6.3f}")
+        print(f"  mean predictor  RMSE {b['rmse']:6.2f} deg  NRMSE {b['nrmse']:.3f}  R2 {b['r2']:6.3f}")
     if args.quiet:  # otherwise already logged; a warning is never silent (run.json "warnings")
         for w in run_.warnings:
             print(f"warning: {w}", file=sys.stderr)

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gaitcast.data.labels import angle_on_emg_timeline
+from gaitcast.metrics import accuracy
 from gaitcast.errors import BundleError, ConfigError, DataError
 from gaitcast import dsp
 from gaitcast.data.windows import WindowSpec, window_starts, window_view
@@ -488,3 +490,20 @@ def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> d
             "warnings": [f"{k}: at most {steps[k]['optimizer_steps_max']} optimizer steps (batch {bs}); "
                          "a network is far from trained after so few (docs/model.md, \"AdaBN\" and "
                          "\"Timing predictor\")" for k in few] + notes}
+
+
+def held_out_accuracy(run: TrainedRun, recordings, train_recordings) -> dict:
+    """RMSE, NRMSE and R² (eqs. 10-12) of a trained run on held-out recordings, and of the mean
+    predictor (the training recordings' mean angle: the floor a model must beat) on the same windows."""
+    p_all, t_all = [], []
+    for rec in recordings:
+        pr = predict(run, rec)
+        truth = angle_on_emg_timeline(rec)
+        ok = pr["label_index"] < truth.size
+        p_all.append(pr["angle"][ok])
+        t_all.append(truth[pr["label_index"][ok]])
+    pred = np.concatenate(p_all) if p_all else np.zeros(0)
+    true = np.concatenate(t_all) if t_all else np.zeros(0)
+    train_mean = float(np.nanmean(np.concatenate([angle_on_emg_timeline(r) for r in train_recordings])))
+    return {"model": accuracy(pred, true), "mean_predictor": accuracy(np.full_like(true, train_mean), true),
+            "n_windows": int(true.size)}
