@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
 from gaitcast.data import load_dataset
 from gaitcast.errors import ConfigError
 from pathlib import Path
@@ -14,7 +15,7 @@ def register(sub) -> None:
                        "subject is held out: the others train steps 1-2, the start of its data fine-tunes "
                        "(step 3), the rest is left unseen for testing.")
     p.add_argument("--data", required=True, help="dataset: native folder, UCI file/folder, CSV or C3D")
-    p.add_argument("--format", default=None, help="dataset format (default: detected)")
+    add_format_arg(p)
     p.add_argument("--out", required=True, help="run folder to write (created)")
     p.add_argument("--config", help="TOML file overriding training/defaults.toml")
     p.add_argument("--model", help="proposed, stcnn (baseline), lstm, tcn, transformer, timesnet, adabn")
@@ -35,7 +36,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from gaitcast.training.config import load_config, parse_set, to_toml  # deferred: torch (train extra)
-    from gaitcast.training.run import plan, split_target, train_pipeline  # deferred: torch (train extra)
+    from gaitcast.training.run import held_out_accuracy, plan, split_target, train_pipeline  # deferred: torch (train extra)
     over = parse_set(args.set)
     if args.model:
         over.setdefault("model", {})["name"] = args.model
@@ -53,7 +54,7 @@ def run(args) -> int:
     if out.exists() and any(out.iterdir()) and not (args.resume or args.dry_run):
         raise ConfigError(f"run folder {out} already exists and is not empty; choose a new --out, "
                           "or pass --resume to continue it")
-    ds = load_dataset(args.data, format=args.format)
+    ds = load_dataset(args.data, **dataset_options(args))
     if args.subjects:
         ds = ds.select(subjects=[s.strip() for s in args.subjects.split(",") if s.strip()])
     log = (lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
@@ -70,8 +71,16 @@ def run(args) -> int:
         print(to_toml(cfg))
         return 0
     run_ = train_pipeline(train, calib, cfg, out=out, resume=args.resume, progress=not args.quiet, log=log)
-    for step, res in run_.steps.items():
-        print(f"{step}: {res}")
+    if not args.quiet:
+        for step, res in run_.steps.items():
+            print(f"  {step}: " + ", ".join(f"{k} {v}" for k, v in res.items() if not isinstance(v, (list, dict))),
+                  file=sys.stderr)
+    if target and test:
+        acc = held_out_accuracy(run_, test, train)
+        m, b = acc["model"], acc["mean_predictor"]
+        print(f"held-out {target} ({acc['n_windows']} windows of {len(test)} recording(s)):")
+        print(f"  model           RMSE {m['rmse']:6.2f} deg  NRMSE {m['nrmse']:.3f}  R2 {m['r2']:6.3f}")
+        print(f"  mean predictor  RMSE {b['rmse']:6.2f} deg  NRMSE {b['nrmse']:.3f}  R2 {b['r2']:6.3f}")
     if args.quiet:  # otherwise already logged; a warning is never silent (run.json "warnings")
         for w in run_.warnings:
             print(f"warning: {w}", file=sys.stderr)
