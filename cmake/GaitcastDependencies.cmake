@@ -1,5 +1,22 @@
 # Finds gaitcast's build dependencies in a documented order (docs/architecture.md) and fails with
-# a message that names what is missing and the command that provides it.
+# a message that names what is missing and the command that provides it. Under pip each one comes
+# from a build requirement in pyproject.toml (Eigen, nlohmann/json, pybind11) or is fetched here (the
+# ONNX Runtime headers), so a machine with Python and a C++ compiler needs nothing else.
+
+# Runs a one-line Python query with the build's interpreter (under pip: the isolated build
+# environment, where the build requirements are) and stores its output in OUT_VAR ("" on failure).
+function(gaitcast_python_query OUT_VAR CODE)
+  find_package(Python3 COMPONENTS Interpreter QUIET)
+  set(_out "")
+  if(Python3_Interpreter_FOUND)
+    execute_process(COMMAND "${Python3_EXECUTABLE}" -c "${CODE}" OUTPUT_VARIABLE _out
+                    OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE _rc ERROR_QUIET)
+    if(NOT _rc EQUAL 0)
+      set(_out "")
+    endif()
+  endif()
+  set(${OUT_VAR} "${_out}" PARENT_SCOPE)
+endfunction()
 
 # --- Eigen 3.4: system package first, then the cmeel-eigen wheel (pip build requirement).
 find_package(Eigen3 3.4 QUIET NO_MODULE)
@@ -27,15 +44,30 @@ message(STATUS "gaitcast: Eigen ${Eigen3_VERSION} from ${Eigen3_DIR}")
 #   1. ONNXRUNTIME_ROOT (cache or environment): an official release layout with include/
 #   2. the project's bootstrap copy in .deps/onnxruntime (scripts/fetch-ort-headers.sh)
 #   3. the system (Debian 13+: libonnxruntime-dev)
+#   4. fetched into the build folder (GAITCAST_FETCH_ORT_HEADERS): Debian trixie's libonnxruntime-dev,
+#      checked against the SHA-256 below, else through apt (scripts/fetch-ort-headers.sh).
 set(ONNXRUNTIME_ROOT "$ENV{ONNXRUNTIME_ROOT}" CACHE PATH "ONNX Runtime release folder (include/, lib/)")
+option(GAITCAST_FETCH_ORT_HEADERS
+  "Download the ONNX Runtime headers (Debian's libonnxruntime-dev) when none are found" ON)
+set(_gaitcast_ort_fetched "${CMAKE_BINARY_DIR}/_deps/onnxruntime")
 find_path(GAITCAST_ORT_INCLUDE_DIR onnxruntime_cxx_api.h
   HINTS "${ONNXRUNTIME_ROOT}/include" "${ONNXRUNTIME_ROOT}/include/onnxruntime"
-        "${CMAKE_CURRENT_SOURCE_DIR}/.deps/onnxruntime/include"
+        "${CMAKE_CURRENT_SOURCE_DIR}/.deps/onnxruntime/include" "${_gaitcast_ort_fetched}/include"
   PATH_SUFFIXES onnxruntime onnxruntime/core/session)
+if(NOT GAITCAST_ORT_INCLUDE_DIR AND GAITCAST_FETCH_ORT_HEADERS)
+  include(GaitcastFetchOrtHeaders)
+  gaitcast_fetch_ort_headers("${_gaitcast_ort_fetched}" _gaitcast_ort_fetch_log)
+  find_path(GAITCAST_ORT_INCLUDE_DIR onnxruntime_cxx_api.h
+    HINTS "${_gaitcast_ort_fetched}/include" NO_DEFAULT_PATH)
+endif()
 if(NOT GAITCAST_ORT_INCLUDE_DIR)
+  if(NOT GAITCAST_FETCH_ORT_HEADERS)
+    set(_gaitcast_ort_fetch_log "  (not fetched: GAITCAST_FETCH_ORT_HEADERS is OFF)\n")
+  endif()
   message(FATAL_ERROR
     "gaitcast: ONNX Runtime headers (onnxruntime_cxx_api.h) not found.\n"
-    "  Run:        scripts/fetch-ort-headers.sh        (copies Debian's headers into .deps/onnxruntime)\n"
+    "${_gaitcast_ort_fetch_log}"
+    "  Run:        scripts/fetch-ort-headers.sh        (copies Debian's headers into .deps/onnxruntime; no root needed)\n"
     "  or install: sudo apt-get install libonnxruntime-dev   (Debian 13+)\n"
     "  or pass:    -DONNXRUNTIME_ROOT=<onnxruntime release folder with include/>")
 endif()
@@ -80,11 +112,54 @@ endmacro()
 # Every test process runs with ONNX Runtime telemetry off.
 set(GAITCAST_TEST_ENV "ORT_DISABLE_TELEMETRY=1" "GAITCAST_ORT_LIBRARY=${GAITCAST_ORT_LIBRARY}")
 
-# --- nlohmann/json (header-only; the runtime reads bundle manifests with it).
+# --- nlohmann/json 3.10+ (header-only; the runtime reads bundle manifests with it, the firmware
+# tests read tests/vectors/*.json): the system package first, then the nlohmann-json wheel (pip build
+# requirement). That wheel has headers but no CMake files, so a config package for it is written into
+# the build folder, and every find_package(nlohmann_json) of the project finds that same copy. The
+# written package is searched anew on each configure: pip's build environment moves between builds.
+set(_gaitcast_nlohmann_config "${CMAKE_BINARY_DIR}/_deps/nlohmann_json-config")
+if(nlohmann_json_DIR STREQUAL _gaitcast_nlohmann_config)
+  unset(nlohmann_json_DIR CACHE)
+endif()
 find_package(nlohmann_json 3.10 QUIET)
 if(NOT TARGET nlohmann_json::nlohmann_json)
+  gaitcast_python_query(_nlohmann_include
+    "import importlib.util as u,os;s=u.find_spec('nlohmann_json');print(os.path.join(list(s.submodule_search_locations)[0],'include'))")
+  if(_nlohmann_include AND EXISTS "${_nlohmann_include}/nlohmann/json.hpp")
+    file(STRINGS "${_nlohmann_include}/nlohmann/json.hpp" _nlohmann_v
+         REGEX "#define NLOHMANN_JSON_VERSION_(MAJOR|MINOR|PATCH) ")
+    if(EXISTS "${_nlohmann_include}/nlohmann/detail/abi_macros.hpp")
+      file(STRINGS "${_nlohmann_include}/nlohmann/detail/abi_macros.hpp" _nlohmann_v2
+           REGEX "#define NLOHMANN_JSON_VERSION_(MAJOR|MINOR|PATCH) ")
+      list(APPEND _nlohmann_v ${_nlohmann_v2})
+    endif()
+    set(_nlohmann_version "")
+    foreach(_part MAJOR MINOR PATCH)
+      string(REGEX MATCH "NLOHMANN_JSON_VERSION_${_part} +([0-9]+)" _m "${_nlohmann_v}")
+      list(APPEND _nlohmann_version "${CMAKE_MATCH_1}")
+    endforeach()
+    string(REPLACE ";" "." _nlohmann_version "${_nlohmann_version}")
+    if(_nlohmann_version MATCHES "^[0-9]+\\.[0-9]+\\.[0-9]+$")
+      file(WRITE "${_gaitcast_nlohmann_config}/nlohmann_jsonConfig.cmake"
+        "# Written by gaitcast's GaitcastDependencies.cmake for the nlohmann-json wheel's headers.\n"
+        "if(NOT TARGET nlohmann_json::nlohmann_json)\n"
+        "  add_library(nlohmann_json::nlohmann_json INTERFACE IMPORTED)\n"
+        "  set_target_properties(nlohmann_json::nlohmann_json PROPERTIES\n"
+        "    INTERFACE_INCLUDE_DIRECTORIES \"${_nlohmann_include}\")\n"
+        "endif()\n")
+      include(CMakePackageConfigHelpers)
+      write_basic_package_version_file("${_gaitcast_nlohmann_config}/nlohmann_jsonConfigVersion.cmake"
+        VERSION "${_nlohmann_version}" COMPATIBILITY SameMajorVersion ARCH_INDEPENDENT)
+      find_package(nlohmann_json 3.10 CONFIG QUIET PATHS "${_gaitcast_nlohmann_config}" NO_DEFAULT_PATH)
+    endif()
+  endif()
+endif()
+if(NOT TARGET nlohmann_json::nlohmann_json)
   message(FATAL_ERROR
-    "gaitcast: nlohmann/json not found (needed to read bundle manifests).\n"
+    "gaitcast: nlohmann/json 3.10 or newer not found (needed to read bundle manifests).\n"
     "  Install it with:  sudo apt-get install nlohmann-json3-dev\n"
+    "  or:               python3 -m pip install nlohmann-json   (into the Python CMake uses; pip install . has it)\n"
     "  or pass -Dnlohmann_json_DIR=<dir containing nlohmann_jsonConfig.cmake>.")
 endif()
+get_target_property(_nlohmann_where nlohmann_json::nlohmann_json INTERFACE_INCLUDE_DIRECTORIES)
+message(STATUS "gaitcast: nlohmann/json ${nlohmann_json_VERSION} from ${_nlohmann_where}")
