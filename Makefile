@@ -4,7 +4,7 @@ VENV    ?= .venv
 VPY     := $(VENV)/bin/python
 BUILD   ?= build
 
-.PHONY: setup dev test test-cpp test-cpp-asan test-py bench clean
+.PHONY: setup dev test test-cpp test-cpp-asan test-py test-install bench clean
 
 setup:
 	bash scripts/setup.sh
@@ -28,6 +28,10 @@ test-cpp-asan: setup
 test-py: dev
 	@ORT_DISABLE_TELEMETRY=1 $(VPY) -m pytest -q tests; rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "pytest collected no tests: the suite is broken" >&2; fi; exit $$rc
+
+# The clean-room install, wheel and run-from-the-root tests alone (part of test-py as well).
+test-install: dev
+	@ORT_DISABLE_TELEMETRY=1 $(VPY) -m pytest -q tests/install
 
 test: test-cpp test-cpp-asan test-py
 
