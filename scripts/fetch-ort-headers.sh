@@ -2,8 +2,10 @@
 # Obtain ONNX Runtime C/C++ headers into DEST (default .deps/onnxruntime) from Debian's
 # libonnxruntime-dev package. Only the headers are used: the package's CMake files are broken and
 # the library itself is loaded at run time (see docs/architecture.md).
-# On Debian 13+ the package is in the configured suites; on Debian 12 the trixie suite is read
-# with a throw-away sources list so that the system's apt state is untouched.
+# The trixie suite is read with a throw-away sources list, lists and cache in a temporary folder, so
+# the system's apt state is untouched and no root is needed (apt still checks the archive's
+# signature). CMake calls this as its fallback when its own SHA-256-pinned download of the same
+# package fails (cmake/GaitcastFetchOrtHeaders.cmake).
 set -euo pipefail
 DEST=${1:-.deps/onnxruntime}
 if [ -f "$DEST/include/onnxruntime_cxx_api.h" ]; then exit 0; fi
