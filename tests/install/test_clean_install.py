@@ -24,12 +24,14 @@ def test_the_clean_room_hides_the_system_dependencies(clean_install):
     cmake, ninja or apt-get (outside it, this machine has them: `make test` installs them)."""
     assert clean_install.hidden, "this machine has none of the system packages: nothing to hide"
     log = clean_install.root / "hidden-check.log"
-    probe = "ls -A " + " ".join(clean_install.hidden) + "; for t in cmake ninja apt-get; do " \
-            "command -v $t; done; true"
-    r = room.run_hidden(["/bin/sh", "-c", probe], env=clean_install.env, cwd=clean_install.root,
+    probe = ("import os, shutil, sys; dirs = sys.argv[1:]; "
+             "print('\\n'.join([f'{d}/{e}' for d in dirs for e in os.listdir(d)] + "
+             "[t for t in ('cmake', 'ninja', 'apt-get') if shutil.which(t)]))")
+    r = room.run_hidden([str(clean_install.python), "-c", probe, *clean_install.hidden],
+                        env=clean_install.env, cwd=clean_install.root,
                         empty=clean_install.root / "empty", log=log, timeout=60)
-    assert r.returncode == 0
-    seen = [line for line in log.read_text().splitlines() if line and not line.endswith(":")]
+    assert r.returncode == 0, log.read_text()
+    seen = log.read_text().split()
     assert seen == [], f"visible inside the clean room: {seen}"
 
 
@@ -56,12 +58,15 @@ def test_pip_install_needs_only_python_and_a_compiler(clean_install):
 
 def test_every_missing_dependency_is_named_with_its_fix(clean_install, install_logs):
     """Configure by hand, each dependency withheld in turn: each stop names it and its fix."""
-    cmake = next(clean_install.root.glob("pip-build-env-*/*/bin/cmake"), None)
-    assert cmake, "pip's kept build environment has no cmake"
+    # the executables of PyPI's cmake and ninja in pip's kept build environment
+    cmake = next(clean_install.root.glob("pip-build-env-*/*/lib/python*/site-packages/cmake/data/bin/cmake"), None)
+    ninja = next((p for p in clean_install.root.glob("pip-build-env-*/*/bin/ninja")
+                  if p.read_bytes()[:4] == b"\x7fELF"), None)
+    assert cmake and ninja, "pip's kept build environment has no cmake or ninja executable"
     build = clean_install.root / "configure-errors"
-    env = dict(clean_install.env, PATH=clean_install.env["PATH"])
+    env = clean_install.env
     base = [str(cmake), "-S", str(clean_install.src), "-B", str(build), "-G", "Ninja",
-            "-DCMAKE_MAKE_PROGRAM=" + str(next(clean_install.root.glob("pip-build-env-*/*/bin/ninja"))),
+            f"-DCMAKE_MAKE_PROGRAM={ninja}",
             "-DGAITCAST_BUILD_TESTS=OFF", "-DGAITCAST_BUILD_EXAMPLES=OFF",
             f"-DPython3_EXECUTABLE={clean_install.python}"]   # a venv without the build requirements
 

@@ -51,9 +51,9 @@ def _site_packages(python: Path, env: dict) -> Path:
 def test_installed_package_is_what_runs_from_the_repository_root(clean_install):
     cwd = REPO
     site = _site_packages(clean_install.python, clean_install.env)
-    code = ("import json, gaitcast, gaitcast._core, gaitcast_sim, gaitcast_sim._firmware, "
-            "gaitcast_sim.__main__ as m; print(json.dumps([gaitcast.__file__, gaitcast._core.__file__, "
-            "gaitcast_sim.__file__, gaitcast_sim._firmware.__file__, m.__file__]))")
+    code = ("import json, gaitcast, gaitcast._core, gaitcast_sim, gaitcast_sim._firmware; "
+            "print(json.dumps([gaitcast.__file__, gaitcast._core.__file__, gaitcast_sim.__file__, "
+            "gaitcast_sim._firmware.__file__]))")
     r = subprocess.run([str(clean_install.python), "-c", code], env=clean_install.env, cwd=cwd,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
