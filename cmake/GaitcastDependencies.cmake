@@ -51,6 +51,11 @@ if(NOT GAITCAST_ORT_LIBRARY)
   find_library(_ort_lib NAMES onnxruntime libonnxruntime.so.1 HINTS "${ONNXRUNTIME_ROOT}/lib")
   if(_ort_lib)
     set(GAITCAST_ORT_LIBRARY "${_ort_lib}" CACHE FILEPATH "" FORCE)
+  elseif(CMAKE_CROSSCOMPILING)
+    # The build machine's wheel is for the wrong architecture; `make test-aarch64` passes the
+    # aarch64 wheel's library (scripts/fetch-ort-aarch64.sh).
+    message(STATUS "gaitcast: cross build without -DGAITCAST_ORT_LIBRARY=<target libonnxruntime.so>: "
+                   "tests that run a model skip")
   else()
     find_package(Python3 COMPONENTS Interpreter QUIET)
     if(Python3_Interpreter_FOUND)
@@ -66,8 +71,35 @@ endif()
 message(STATUS "gaitcast: ONNX Runtime library for tests: ${GAITCAST_ORT_LIBRARY}")
 
 # --- GoogleTest (Debian libgtest-dev).
+# Cross builds compile it for the target from the sources of Debian's googletest package (which
+# libgtest-dev depends on, so the version is the host's): the alternative, arm64 libgtest-dev through
+# multiarch, would add a foreign architecture to the machine's dpkg and arm64 lists to every apt
+# update, for a library that builds in seconds.
+set(GAITCAST_GTEST_SOURCE_DIR "/usr/src/googletest" CACHE PATH "GoogleTest sources for cross builds")
 macro(gaitcast_find_gtest)
-  find_package(GTest QUIET)
+  if(CMAKE_CROSSCOMPILING)
+    if(NOT EXISTS "${GAITCAST_GTEST_SOURCE_DIR}/googletest/CMakeLists.txt")
+      message(FATAL_ERROR
+        "gaitcast: GoogleTest sources not found in ${GAITCAST_GTEST_SOURCE_DIR} (a cross build compiles\n"
+        "  them for the target). Install them with:  sudo apt-get install googletest\n"
+        "  or pass -DGAITCAST_GTEST_SOURCE_DIR=<googletest checkout>, or -DGAITCAST_BUILD_TESTS=OFF.")
+    endif()
+    set(BUILD_GMOCK OFF CACHE BOOL "" FORCE)
+    set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+    add_subdirectory("${GAITCAST_GTEST_SOURCE_DIR}" "${CMAKE_BINARY_DIR}/googletest" EXCLUDE_FROM_ALL)
+    # Its headers are third-party: no -Werror on what they trigger (the host's come from /usr/include).
+    foreach(_t gtest gtest_main)
+      get_target_property(_inc ${_t} INTERFACE_INCLUDE_DIRECTORIES)
+      set_target_properties(${_t} PROPERTIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES "${_inc}")
+    endforeach()
+    if(NOT TARGET GTest::gtest)
+      add_library(GTest::gtest ALIAS gtest)
+      add_library(GTest::gtest_main ALIAS gtest_main)
+    endif()
+    set(GTest_FOUND TRUE)
+  else()
+    find_package(GTest QUIET)
+  endif()
   if(NOT GTest_FOUND)
     message(FATAL_ERROR
       "gaitcast: GoogleTest not found (needed for the C++ tests).\n"
@@ -76,6 +108,17 @@ macro(gaitcast_find_gtest)
   endif()
   include(GoogleTest)
 endmacro()
+
+# Tests that start one of the project's programs put this in front of its path: empty natively, the
+# emulator (qemu-user) in a cross build, since a target program cannot be exec'd directly there.
+string(JOIN " " GAITCAST_RUN_PREFIX ${CMAKE_CROSSCOMPILING_EMULATOR})
+# And list a program's shared-library dependencies with this (host ldd cannot read a target ELF).
+if(CMAKE_CROSSCOMPILING)
+  find_program(GAITCAST_READELF NAMES ${CMAKE_READELF} readelf REQUIRED)
+  set(GAITCAST_LIST_DEPS "${GAITCAST_READELF} -d")
+else()
+  set(GAITCAST_LIST_DEPS "ldd")
+endif()
 
 # Every test process runs with ONNX Runtime telemetry off.
 set(GAITCAST_TEST_ENV "ORT_DISABLE_TELEMETRY=1" "GAITCAST_ORT_LIBRARY=${GAITCAST_ORT_LIBRARY}")

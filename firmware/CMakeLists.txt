@@ -34,6 +34,22 @@ if(GAITCAST_BUILD_TESTS)
                              GC_VECTORS_DIR="${PROJECT_SOURCE_DIR}/tests/vectors")
   gtest_discover_tests(test_firmware PROPERTIES ENVIRONMENT "${GAITCAST_TEST_ENV}"
                        EXTRA_ARGS --gtest_color=no DISCOVERY_TIMEOUT 30)
+
+  # The microcontroller's vector test program (firmware/mcu), built for this machine too: the same
+  # C file and the same generated vectors pass here and on the emulated Cortex-M4F board.
+  find_package(Python3 COMPONENTS Interpreter REQUIRED)
+  set(_vec_h "${CMAKE_CURRENT_BINARY_DIR}/generated/gc_vectors.h")
+  add_custom_command(OUTPUT ${_vec_h}
+    COMMAND Python3::Interpreter ${PROJECT_SOURCE_DIR}/scripts/vectors_to_c.py
+            ${PROJECT_SOURCE_DIR}/tests/vectors ${_vec_h}
+    DEPENDS ${PROJECT_SOURCE_DIR}/tests/vectors/uart.json ${PROJECT_SOURCE_DIR}/tests/vectors/mit.json
+            ${PROJECT_SOURCE_DIR}/scripts/vectors_to_c.py VERBATIM)
+  add_executable(test_firmware_vectors_c mcu/test_vectors.c mcu/host_main.c ${_vec_h})
+  target_include_directories(test_firmware_vectors_c PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated mcu)
+  target_link_libraries(test_firmware_vectors_c PRIVATE gaitcast_firmware gaitcast_warnings)
+  add_test(NAME firmware_vectors_c COMMAND test_firmware_vectors_c)
+  set_tests_properties(firmware_vectors_c PROPERTIES PASS_REGULAR_EXPRESSION "[0-9]+ passed, 0 failed"
+                       FAIL_REGULAR_EXPRESSION "FAIL")
 endif()
 
 if(GAITCAST_PYTHON)

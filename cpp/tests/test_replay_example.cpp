@@ -10,6 +10,9 @@
 using namespace gaitcast_test;
 
 namespace {
+// The program as a shell command: under the emulator in a cross build (GAITCAST_RUN_PREFIX).
+const std::string kReplay = std::string(GAITCAST_RUN_PREFIX) + " " + GAITCAST_REPLAY_EXE;
+
 std::string run(const std::string& cmd, int& rc) {
   std::string out;
   FILE* p = ::popen(cmd.c_str(), "r");
@@ -24,7 +27,7 @@ TEST(ReplayExample, PrintsTheOfflinePipelinesPredictions) {
   if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
   const std::string out = "/tmp/gaitcast-replay-test-" + std::to_string(::getpid()) + ".csv";
   int rc = 0;
-  const std::string log = run(std::string(GAITCAST_REPLAY_EXE) + " " + kData + "/decoupled " + kData +
+  const std::string log = run(kReplay + " " + kData + "/decoupled " + kData +
                                   "/recording.csv --block 17 --out " + out + " 2>&1",
                               rc);
   ASSERT_EQ(rc, 0) << log;
@@ -45,7 +48,7 @@ TEST(ReplayExample, PrintsTheOfflinePipelinesPredictions) {
 
 TEST(ReplayExample, LinksNoPython) {
   int rc = 0;
-  const std::string deps = run("ldd " + std::string(GAITCAST_REPLAY_EXE) + " 2>&1", rc);
+  const std::string deps = run(std::string(GAITCAST_LIST_DEPS) + " " + GAITCAST_REPLAY_EXE + " 2>&1", rc);
   ASSERT_EQ(rc, 0) << deps;
   EXPECT_EQ(deps.find("python"), std::string::npos) << deps;
 }
@@ -53,14 +56,14 @@ TEST(ReplayExample, LinksNoPython) {
 TEST(ReplayExample, BadBundleAndChannelMismatchAreClearErrors) {
   if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
   int rc = 0;
-  std::string log = run(std::string(GAITCAST_REPLAY_EXE) + " /nonexistent " + kData + "/recording.csv 2>&1", rc);
+  std::string log = run(kReplay + " /nonexistent " + kData + "/recording.csv 2>&1", rc);
   EXPECT_NE(rc, 0);
   EXPECT_NE(log.find("manifest.json is missing"), std::string::npos) << log;
   const std::string csv = "/tmp/gaitcast-replay-2ch-" + std::to_string(::getpid()) + ".csv";
   FILE* f = std::fopen(csv.c_str(), "w");
   std::fputs("1,2\n3,4\n", f);
   std::fclose(f);
-  log = run(std::string(GAITCAST_REPLAY_EXE) + " " + kData + "/decoupled " + csv + " 2>&1", rc);
+  log = run(kReplay + " " + kData + "/decoupled " + csv + " 2>&1", rc);
   std::remove(csv.c_str());
   EXPECT_NE(rc, 0);
   EXPECT_NE(log.find("2 columns without a header; the bundle has 3 channels"), std::string::npos) << log;
@@ -79,7 +82,7 @@ TEST(ReplayExample, ReadsGaitcastCsvRecordingsByChannelName) {
   std::fclose(f);
   const std::string out = csv + ".out";
   int rc = 0;
-  const std::string log = run(std::string(GAITCAST_REPLAY_EXE) + " " + kData + "/decoupled " + csv + " --out " + out + " 2>&1", rc);
+  const std::string log = run(kReplay + " " + kData + "/decoupled " + csv + " --out " + out + " 2>&1", rc);
   ASSERT_EQ(rc, 0) << log;
   const auto got = read_csv(out);
   const auto exp = read_csv(kData + "/expected_decoupled.csv");
@@ -94,7 +97,7 @@ TEST(ReplayExample, RealtimeLoopGivesTheSamePredictions) {
   const std::string out = "/tmp/gaitcast-replay-rt-" + std::to_string(::getpid()) + ".csv";
   int rc = 0;
   // 3 s recording at 20x speed: a 2.5 ms loop period, fed by a producer thread at that pace.
-  const std::string log = run(std::string(GAITCAST_REPLAY_EXE) + " " + kData + "/decoupled " + kData +
+  const std::string log = run(kReplay + " " + kData + "/decoupled " + kData +
                                   "/recording.csv --realtime --speed 20 --no-rt --out " + out + " 2>&1", rc);
   ASSERT_EQ(rc, 0) << log;
   EXPECT_NE(log.find("overruns"), std::string::npos) << log;
