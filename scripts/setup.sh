@@ -16,14 +16,31 @@ command -v socat >/dev/null || need+=(socat)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
 [ -f /usr/include/nlohmann/json.hpp ] || need+=(nlohmann-json3-dev)  # gaitcast_sim C tests read tests/vectors/*.json
 $PY -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
-if [ ${#need[@]} -gt 0 ]; then
+# Embedded boards (docs/deploy.md): aarch64 cross toolchain + qemu-user, GoogleTest sources for the
+# target, the Cortex-M4F toolchain + newlib-nano + QEMU's MPS2 boards, debootstrap for the arm64
+# root of the wheel test. Each is checked first, so a set-up machine runs no apt at all.
+cross=()
+command -v aarch64-linux-gnu-g++ >/dev/null || cross+=(crossbuild-essential-arm64)
+command -v qemu-aarch64 >/dev/null || cross+=(qemu-user)
+[ -f /usr/src/googletest/CMakeLists.txt ] || cross+=(googletest)
+command -v arm-none-eabi-gcc >/dev/null || cross+=(gcc-arm-none-eabi)
+[ -f /usr/lib/arm-none-eabi/newlib/libc_nano.a ] || cross+=(libnewlib-arm-none-eabi)
+command -v qemu-system-arm >/dev/null || cross+=(qemu-system-arm)
+command -v debootstrap >/dev/null || cross+=(debootstrap)
+if [ ${#need[@]} -gt 0 ] || [ ${#cross[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ]; then
-    echo "gaitcast setup: installing ${need[*]}"
+    echo "gaitcast setup: installing ${need[*]} ${cross[*]}"
     DEBIAN_FRONTEND=noninteractive apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
+    if [ ${#need[@]} -gt 0 ]; then
+      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
+    fi
+    # No recommends: qemu-system-arm would bring a GUI stack the tests never use.
+    if [ ${#cross[@]} -gt 0 ]; then
+      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${cross[@]}" >/dev/null
+    fi
   else
     echo "gaitcast setup: missing system packages. Run:" >&2
-    echo "  sudo apt-get update && sudo apt-get install -y ${need[*]}" >&2
+    echo "  sudo apt-get update && sudo apt-get install -y ${need[*]} ${cross[*]}" >&2
     exit 1
   fi
 fi

@@ -20,8 +20,12 @@ set(GAITCAST_MCU_FLASH_BUDGET 8192 CACHE STRING "Core flash budget, bytes (text 
 set(GAITCAST_MCU_STATIC_RAM_BUDGET 0 CACHE STRING "Core static RAM budget, bytes (data + bss)")
 set(GAITCAST_MCU_STATE_BUDGET 1024 CACHE STRING "Budget for sizeof(gc_fw_t), the board-owned state")
 
-add_library(gc_core_mcu STATIC ${CORE}/gc_crc16.c ${CORE}/gc_frame.c ${CORE}/gc_firmware.c
-                               ${CORE}/gc_mit.c ${CORE}/gc_knee.c)
+# What the actuator's MCU runs. gc_knee.c is the simulator's emulated joint, not firmware: it is
+# compiled here with the same flags (so it stays MCU-clean) but is neither budgeted nor linked.
+add_library(gc_core_mcu STATIC ${CORE}/gc_crc16.c ${CORE}/gc_frame.c ${CORE}/gc_firmware.c ${CORE}/gc_mit.c)
+add_library(gc_knee_mcu OBJECT ${CORE}/gc_knee.c)
+target_include_directories(gc_knee_mcu PRIVATE ${CORE})
+target_compile_options(gc_knee_mcu PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wdouble-promotion -Werror)
 target_include_directories(gc_core_mcu PUBLIC ${CORE})
 # The host build's warnings, as errors: the files must compile clean for the MCU as they are.
 target_compile_options(gc_core_mcu PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
@@ -39,7 +43,7 @@ add_custom_target(firmware_size ALL
   COMMAND ${CMAKE_COMMAND} -DSIZE=${CMAKE_SIZE} -DLIB=$<TARGET_FILE:gc_core_mcu>
           -DFLASH_BUDGET=${GAITCAST_MCU_FLASH_BUDGET} -DRAM_BUDGET=${GAITCAST_MCU_STATIC_RAM_BUDGET}
           -DREPORT=${CMAKE_CURRENT_BINARY_DIR}/size.txt -P ${CMAKE_CURRENT_SOURCE_DIR}/check_size.cmake
-  DEPENDS gc_core_mcu gc_state_budget VERBATIM)
+  DEPENDS gc_core_mcu gc_state_budget gc_knee_mcu VERBATIM)
 
 # The shared vectors as a C header, regenerated whenever the JSON files or the converter change.
 find_package(Python3 COMPONENTS Interpreter REQUIRED)
