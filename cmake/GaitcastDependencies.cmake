@@ -86,7 +86,11 @@ macro(gaitcast_find_gtest)
     endif()
     set(BUILD_GMOCK OFF CACHE BOOL "" FORCE)
     set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+    # Its old cmake_minimum_required draws a deprecation warning from CMake 4 that is not ours to fix.
+    # (a normal variable shadows the cache only until the unset)
+    set(CMAKE_WARN_DEPRECATED OFF)
     add_subdirectory("${GAITCAST_GTEST_SOURCE_DIR}" "${CMAKE_BINARY_DIR}/googletest" EXCLUDE_FROM_ALL)
+    unset(CMAKE_WARN_DEPRECATED)
     # Its headers are third-party: no -Werror on what they trigger (the host's come from /usr/include).
     foreach(_t gtest gtest_main)
       get_target_property(_inc ${_t} INTERFACE_INCLUDE_DIRECTORIES)
