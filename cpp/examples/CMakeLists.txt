@@ -10,5 +10,9 @@ if(GAITCAST_BUILD_TESTS)
   target_compile_definitions(test_replay_example PRIVATE
                              GAITCAST_REPLAY_EXE="$<TARGET_FILE:gaitcast_replay>"
                              GAITCAST_RUN_PREFIX="${GAITCAST_RUN_PREFIX}"
-                             GAITCAST_LIST_DEPS="${GAITCAST_LIST_DEPS}")
+                             GAITCAST_LIST_DEPS="${GAITCAST_LIST_DEPS}"
+                             # Real-time replay pace: 20x natively; under emulation the first hops
+                             # take ~200 ms (translation, ORT's first Run), more than the 2 s queue
+                             # holds at 20x, so there it replays at the recording's own pace.
+                             GAITCAST_REPLAY_SPEED="$<IF:$<BOOL:${CMAKE_CROSSCOMPILING}>,1,20>")
 endif()

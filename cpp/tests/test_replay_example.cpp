@@ -96,9 +96,10 @@ TEST(ReplayExample, RealtimeLoopGivesTheSamePredictions) {
   if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set";
   const std::string out = "/tmp/gaitcast-replay-rt-" + std::to_string(::getpid()) + ".csv";
   int rc = 0;
-  // 3 s recording at 20x speed: a 2.5 ms loop period, fed by a producer thread at that pace.
-  const std::string log = run(kReplay + " " + kData + "/decoupled " + kData +
-                                  "/recording.csv --realtime --speed 20 --no-rt --out " + out + " 2>&1", rc);
+  // 3 s recording at 20x speed: a 2.5 ms loop period, fed by a producer thread at that pace
+  // (GAITCAST_REPLAY_SPEED: 1x, a 50 ms period, in an emulated cross build).
+  const std::string log = run(kReplay + " " + kData + "/decoupled " + kData + "/recording.csv --realtime --speed " +
+                                  GAITCAST_REPLAY_SPEED + " --no-rt --out " + out + " 2>&1", rc);
   ASSERT_EQ(rc, 0) << log;
   EXPECT_NE(log.find("overruns"), std::string::npos) << log;
   EXPECT_NE(log.find("SCHED_FIFO off: not requested"), std::string::npos) << log;
