@@ -21,7 +21,8 @@ rm -rf "$OUT/dist" "$OUT/site"
 mkdir -p "$OUT/dist" "$OUT/wheels"
 
 # 2. Cross-build. scikit-build-core takes the platform tag from _PYTHON_HOST_PLATFORM and the
-# extension suffix from SETUPTOOLS_EXT_SUFFIX (pybind11 reads it too when cross-compiling).
+# extension suffix from SETUPTOOLS_EXT_SUFFIX; pybind11 would ask the build machine's interpreter for
+# the suffix (x86_64), so PYTHON_MODULE_EXTENSION names the target's.
 # Debian's pyconfig.h picks <aarch64-linux-gnu/python3.11/pyconfig.h>: -idirafter finds it in the
 # root after the cross toolchain's own headers, so the target's C library headers stay the toolchain's.
 step "cross-building the wheel"
@@ -30,6 +31,7 @@ _PYTHON_HOST_PLATFORM=linux-aarch64 SETUPTOOLS_EXT_SUFFIX=.cpython-311-aarch64-l
     -Cbuild-dir=build/py-aarch64 \
     -Ccmake.define.CMAKE_TOOLCHAIN_FILE="$PWD/cmake/toolchains/aarch64-linux-gnu.cmake" \
     -Ccmake.define.Python3_INCLUDE_DIR="$ROOT/usr/include/python3.11" \
+    -Ccmake.define.PYTHON_MODULE_EXTENSION=.cpython-311-aarch64-linux-gnu.so \
     -Ccmake.define.CMAKE_CXX_FLAGS="-idirafter $ROOT/usr/include" 2>&1 | { grep -v "^WARNING: Location" || true; }
 whl=$(ls "$OUT"/dist/gaitcast-*-cp311-cp311-linux_aarch64.whl 2>/dev/null || true)
 [ -n "$whl" ] || { echo "gaitcast: no cp311-cp311-linux_aarch64 wheel in $OUT/dist" >&2; ls "$OUT/dist" >&2; exit 1; }
@@ -37,6 +39,8 @@ for so in $("$VPY" -m zipfile -l "$whl" | awk '/\.so /{print $1}'); do
   "$VPY" -m zipfile -e "$whl" "$OUT/inspect" >/dev/null
   file "$OUT/inspect/$so" | grep -q "ARM aarch64" || { echo "gaitcast: $so in $whl is not aarch64" >&2; exit 1; }
 done
+n_so=$("$VPY" -m zipfile -l "$whl" | grep -c '\.cpython-311-aarch64-linux-gnu\.so ' || true)
+[ "$n_so" -ge 2 ] || { echo "gaitcast: $whl lacks the two aarch64 extension modules (_core, _firmware)" >&2; exit 1; }
 step "built $(basename "$whl")"
 
 # 3. The dependencies for the target, resolved by pip for that platform, pinned to this machine's
