@@ -2,10 +2,14 @@
 from __future__ import annotations
 
 from gaitcast.link import protocol as P
-from gaitcast.link.base import Link, now_us
+from gaitcast.link.base import Link
+from gaitcast.clock import wire_us
 
 
 class NullLink(Link):
+    kind = "none"
+    has_device = False
+
     def __init__(self) -> None:
         super().__init__()
         self._config = P.Config()
@@ -25,7 +29,7 @@ class NullLink(Link):
     def clear_faults(self):
         return self._status()
 
-    def get_status(self):
+    def get_status(self, timeout_s=None):
         return self._status()
 
     def get_config(self):
@@ -40,7 +44,7 @@ class NullLink(Link):
 
     def send_target(self, angle_deg, velocity_dps=0.0, t_emg_us=None, flags=0) -> int:
         self.stats.sent += 1
-        self.last_send_us = now_us()
+        self.last_send_us = wire_us()
         return self.next_seq()
 
     def poll(self):
