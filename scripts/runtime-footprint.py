@@ -60,8 +60,8 @@ def main() -> int:
         return 1
     import numpy as np
 
-    from gaitcast.bench.runtime import _make_bundle, _raw, _weights
-    from gaitcast.runtime import find_ort_library
+    from gaitcast.apps.bench.runtime import _make_bundle, _raw, _weights
+    from gaitcast.ort import library_path
 
     C, fs = 8, 1200.0
     with tempfile.TemporaryDirectory() as tmp:
@@ -75,7 +75,7 @@ def main() -> int:
         np.savetxt(csv, raw, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
         np.save(npy, raw)
         hops = len(raw) // int(round(0.05 * fs))
-        env = dict(os.environ, ORT_DISABLE_TELEMETRY="1", GAITCAST_ORT_LIBRARY=find_ort_library())
+        env = dict(os.environ, ORT_DISABLE_TELEMETRY="1", GAITCAST_ORT_LIBRARY=library_path())
         print(f"runtime footprint: {C} x {int(fs)} bundle, {a.seconds:.0f} s recording, {hops} hops of 50 ms")
         print(f"  weights read per hop (timing + model ONNX initialisers): {_weights(bundle) / 1e6:.2f} MB")
         rows = [("C++ alone (gaitcast_replay)",
