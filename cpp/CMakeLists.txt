@@ -17,6 +17,9 @@ find_package(Threads REQUIRED)
 target_link_libraries(gaitcast_core PUBLIC Eigen3::Eigen gaitcast_ort_headers ${CMAKE_DL_LIBS} Threads::Threads
                       PRIVATE gaitcast_warnings nlohmann_json::nlohmann_json)
 
+# The training kernels: their own library, tests and module (gaitcast.training._kernels).
+add_subdirectory(train_kernels)
+
 if(GAITCAST_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
@@ -27,7 +30,7 @@ endif()
 
 if(GAITCAST_PYTHON)
   pybind11_add_module(_core MODULE bindings/module.cpp bindings/dsp.cpp bindings/ort.cpp
-                    bindings/runtime.cpp bindings/train_kernels.cpp)
+                    bindings/runtime.cpp)
   target_link_libraries(_core PRIVATE gaitcast_core gaitcast_warnings)
   install(TARGETS _core DESTINATION gaitcast)
 endif()

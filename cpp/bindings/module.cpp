@@ -6,7 +6,6 @@ namespace py = pybind11;
 void bind_dsp(py::module_& m);
 void bind_ort(py::module_& m);
 void bind_runtime(py::module_& m);
-void bind_train(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "gaitcast C++ core: streaming sEMG preprocessing, ONNX Runtime loader";
@@ -16,6 +15,4 @@ PYBIND11_MODULE(_core, m) {
   bind_ort(ort);
   auto runtime = m.def_submodule("runtime", "The real-time predictor over a model bundle");
   bind_runtime(runtime);
-  auto train = m.def_submodule("train", "Fused conv + max-pool training kernels");
-  bind_train(train);
 }

@@ -5,6 +5,7 @@ torch = pytest.importorskip("torch")
 import torch.nn.functional as F  # noqa: E402
 
 import gaitcast  # noqa: E402,F401
+from gaitcast.training.models import kernels  # noqa: E402
 from gaitcast.training.models.layers import ConvPool, UpConvTranspose  # noqa: E402
 from gaitcast.training.models.plain import PlainGaitModel, copy_into_fast  # noqa: E402
 from gaitcast.training.models.proposed import GaitModel  # noqa: E402
@@ -48,13 +49,16 @@ def test_upconvtranspose_equals_upsample_convtranspose(fi, fo, k, s, J, slope):
         torch.testing.assert_close(u, v, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("path", kernels.supported_paths())  # every kernel path this CPU can run
 @pytest.mark.parametrize("C,L", [(8, 1200), (3, 300)])
-def test_fast_model_matches_plain_conv2d_model(C, L):
+def test_fast_model_matches_plain_conv2d_model(C, L, path):
     torch.manual_seed(2)
     plain, fast = PlainGaitModel(C, L), GaitModel(C, L)
     copy_into_fast(plain, fast)
     x = torch.randn(6, C, L)
-    a, b = plain(x), fast(x)  # train mode: batch statistics
+    a = plain(x)
+    with kernels.use_path(path):
+        b = fast(x)  # train mode: batch statistics
     for k in ("pattern", "amplitude", "mask"):
         torch.testing.assert_close(b[k], a[k], rtol=1e-4, atol=1e-4)
 

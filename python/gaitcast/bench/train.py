@@ -53,6 +53,7 @@ def run(args) -> int:
 
     from gaitcast.errors import ConfigError
     from gaitcast.training.flops import proposed_flops
+    from gaitcast.training.models import kernels
     from gaitcast.training.models.plain import PlainGaitModel, copy_into_fast
     from gaitcast.training.models.proposed import GaitModel
 
@@ -84,6 +85,7 @@ def run(args) -> int:
             opt.step()
         return step
 
+    path = kernels.active_path()  # raises here, before any timing, if GAITCAST_TRAIN_KERNELS cannot run
     sp, sf = stepper(plain), stepper(fast)
     sp(), sf()  # warm-up (allocator, kernels)
     tp, tf, mms = [], [], []
@@ -102,8 +104,11 @@ def run(args) -> int:
         "model_gflops": round(fl["train"] * fast_sps / 1e9, 2), "matmul_gflops": round(mm / 1e9, 2),
         "efficiency": round(fl["train"] * fast_sps / mm, 3),
         "max_abs_output_diff_vs_plain": diff,
+        "kernel_path": path, "cpu": kernels.cpu_model(), "supported_paths": kernels.supported_paths(),
     }
     print(f"proposed model, batch {B}, {C} x {L}, {figures['threads']} thread(s)")
+    print(f"  CPU {figures['cpu']}; training kernels on the {path} path (this CPU runs "
+          f"{', '.join(figures['supported_paths'])}; GAITCAST_TRAIN_KERNELS forces one)")
     print(f"  fast layers   {fast_sps:8.1f} samples/s")
     print(f"  plain Conv2d  {plain_sps:8.1f} samples/s   speed-up {figures['speedup_vs_plain']:.2f}x")
     print(f"  model {figures['model_gflops']:.1f} GFLOP/s of matmul {figures['matmul_gflops']:.1f} GFLOP/s: "

@@ -3,7 +3,7 @@
 Why: a straightforward nn.Conv2d/MaxPool2d stack spends most of its time in max_pool2d_with_indices
 and in 1-input-channel convolutions. Here each temporal conv + non-overlapping max-pool (+ bias +
 LeakyReLU), each upsample + transposed conv (+ bias + LeakyReLU) and each training-mode batch norm
-is one C++ pass forward and one backward (gaitcast._core.train, cpp/bindings/*_kernels.hpp), called
+is one C++ pass forward and one backward (gaitcast.training._kernels, cpp/train_kernels/), called
 from custom autograd functions. Tensors are channels-last (N, T, F) with the electrodes folded into
 N, so batch norm is over the last dimension and every reshape is free.
 
@@ -19,7 +19,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from gaitcast.training.models.kernels import K as _kernels
-from gaitcast.training.models.kernels import keep_freed_memory
+from gaitcast.training.models.kernels import keep_freed_memory, path_arg
 
 
 class SpatialConv(nn.Module):
@@ -38,7 +38,7 @@ class SpatialConv(nn.Module):
 
 
 class _ConvPoolFn(torch.autograd.Function):
-    """Fused conv + max-pool + bias + LeakyReLU in one C++ pass (gaitcast._core.train): each pooled
+    """Fused conv + max-pool + bias + LeakyReLU in one C++ pass (gaitcast.training._kernels): each pooled
     output's P phases are accumulated in registers, so the P-times larger pre-pool tensor never
     exists; the max's phase is saved (one byte per output) and backward routes the gradient through
     it without recomputing the conv."""
@@ -50,7 +50,7 @@ class _ConvPoolFn(torch.autograd.Function):
         out = x.new_empty(N, J, Fo)
         arg = torch.empty(N, J, Fo, dtype=torch.uint8)
         _kernels.conv_pool_forward(x.numpy(), w.detach().numpy(), bias.detach().numpy(), out.numpy(),
-                                   arg.numpy(), J, P, slope)
+                                   arg.numpy(), J, P, slope, path_arg())
         ctx.save_for_backward(x, w, out, arg)
         ctx.P, ctx.slope = P, slope
         return out
@@ -63,7 +63,7 @@ class _ConvPoolFn(torch.autograd.Function):
         dw, db = torch.empty_like(w), torch.empty(w.shape[0], dtype=w.dtype)
         _kernels.conv_pool_backward(x.numpy(), w.detach().numpy(), out.numpy(), arg.numpy(), g.numpy(),
                                     None if dx is None else dx.numpy(), dw.numpy(), db.numpy(), ctx.P,
-                                    ctx.slope)
+                                    ctx.slope, path_arg())
         return dx, dw, db, None, None, None
 
 
@@ -113,14 +113,15 @@ class ConvPool(nn.Module):
 
 class _UpConvFn(torch.autograd.Function):
     """Stride-S transposed conv with the box-summed kernel (+ bias, + LeakyReLU) in one C++ pass each
-    way (gaitcast._core.train); LeakyReLU's backward reads the sign of its output."""
+    way (gaitcast.training._kernels); LeakyReLU's backward reads the sign of its output."""
 
     @staticmethod
     def forward(ctx, z, box, bias, S: int, slope):
         N, J, Fi = z.shape
         Fo, M = box.shape[1], box.shape[2]
         out = z.new_empty(N, (J - 1) * S + M, Fo)
-        _kernels.up_conv_forward(z.numpy(), box.detach().numpy(), bias.detach().numpy(), out.numpy(), S, slope)
+        _kernels.up_conv_forward(z.numpy(), box.detach().numpy(), bias.detach().numpy(), out.numpy(), S, slope,
+                                 path_arg())
         ctx.save_for_backward(z, box, out)
         ctx.S, ctx.slope = S, slope
         return out
@@ -131,7 +132,8 @@ class _UpConvFn(torch.autograd.Function):
         dz = torch.empty_like(z) if ctx.needs_input_grad[0] else None
         dbox, db = torch.empty_like(box), torch.empty(box.shape[1], dtype=box.dtype)
         _kernels.up_conv_backward(z.numpy(), box.detach().numpy(), out.numpy(), g.contiguous().numpy(),
-                                  None if dz is None else dz.numpy(), dbox.numpy(), db.numpy(), ctx.S, ctx.slope)
+                                  None if dz is None else dz.numpy(), dbox.numpy(), db.numpy(), ctx.S, ctx.slope,
+                                  path_arg())
         return dz, dbox, db, None, None
 
 
@@ -169,7 +171,7 @@ class _BatchNormFn(torch.autograd.Function):
         y = torch.empty_like(x)
         mean, invstd = torch.empty(C, dtype=torch.float64), torch.empty(C, dtype=torch.float64)
         _kernels.batch_norm_forward(x.numpy(), weight.detach().numpy(), bias.detach().numpy(), y.numpy(),
-                                    mean.numpy(), invstd.numpy(), eps)
+                                    mean.numpy(), invstd.numpy(), eps, path_arg())
         ctx.save_for_backward(x, weight, mean, invstd)
         var = invstd.pow(-2).sub_(eps)
         ctx.mark_non_differentiable(mean, var)
@@ -181,7 +183,8 @@ class _BatchNormFn(torch.autograd.Function):
         dx = torch.empty_like(x) if ctx.needs_input_grad[0] else None
         dw, db = torch.empty_like(weight), torch.empty_like(weight)
         _kernels.batch_norm_backward(x.numpy(), gy.contiguous().numpy(), weight.detach().numpy(), mean.numpy(),
-                                     invstd.numpy(), None if dx is None else dx.numpy(), dw.numpy(), db.numpy())
+                                     invstd.numpy(), None if dx is None else dx.numpy(), dw.numpy(), db.numpy(),
+                                     path_arg())
         return dx, dw, db, None
 
 
