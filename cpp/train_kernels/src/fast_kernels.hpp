@@ -103,12 +103,17 @@ GC_FAST vi16 select(vi16 m, vi16 a, vi16 b) {
   return a;
 }
 
+// Unaligned native loads and stores, part by part (a memcpy of the whole struct goes through the
+// stack on AVX2).
+typedef float vfu __attribute__((vector_size(4 * kLanes), aligned(4), may_alias));
 GC_FAST v16 vload(const float* p) {
   v16 v;
-  std::memcpy(&v, p, sizeof v);
+  for (int q = 0; q < kParts; ++q) v.p[q] = *reinterpret_cast<const vfu*>(p + q * kLanes);
   return v;
 }
-GC_FAST void vstore(float* p, v16 v) { std::memcpy(p, &v, sizeof v); }
+GC_FAST void vstore(float* p, v16 v) {
+  for (int q = 0; q < kParts; ++q) *reinterpret_cast<vfu*>(p + q * kLanes) = v.p[q];
+}
 GC_FAST v16 splat(float s) { return v16{} + s; }
 GC_FAST vi16 splati(int s) {
   vi16 v;
@@ -253,13 +258,13 @@ void conv_pool_backward_narrow(const float* x, const float* w, const float* out,
   for (int k = 0; k < K; ++k) scatter16(dW[k], [&](int o) -> float& { return dw[o * K + k]; });
 }
 
-// Backward for 16 input features, vectorised over them: dw from the saved phase only (one row of
-// products per filter), dx over the whole window in registers.
+// Backward for 16 input features, vectorised over them. Only the saved phase of each filter gets a
+// gradient, so dw and dx take one row of products per filter (K vectors each), added in memory (the
+// window is in L1): 5x fewer multiply-adds than the dense P x K form, which also spills on AVX2.
 template <int P, int K>
 void conv_pool_backward_wide(const float* x, const float* w, const float* out, const std::uint8_t* arg,
                              const float* g, float* dx, float* dw, float* db, const ConvPoolShape& s, bool has_slope,
                              float slope) {
-  constexpr int M = P + K - 1;
   v16 W[16 * K], dW[16 * K];  // [o][k], lanes over i
   for (int o = 0; o < 16; ++o)
     for (int k = 0; k < K; ++k) {
@@ -284,15 +289,11 @@ void conv_pool_backward_wide(const float* x, const float* w, const float* out, c
         for (int k = 0; k < K; ++k) dW[o * K + k] += gs[o] * vload(xr + k * 16);
       }
       if (!dxn) continue;
-      v16 acc[M];
-      for (int m = 0; m < M; ++m) acc[m] = v16{};
-      for (int o = 0; o < 16; ++o)
-        for (int r = 0; r < P; ++r) {
-          const float gr = ph[o] == r ? gs[o] : 0.0f;
-          for (int k = 0; k < K; ++k) acc[r + k] += gr * W[o * K + k];
-        }
       float* dxw = dxn + j * P * 16;
-      for (int m = 0; m < M; ++m) vstore(dxw + m * 16, vload(dxw + m * 16) + acc[m]);
+      for (int o = 0; o < 16; ++o) {
+        float* d = dxw + ph[o] * 16;
+        for (int k = 0; k < K; ++k) vstore(d + k * 16, vload(d + k * 16) + gs[o] * W[o * K + k]);
+      }
     }
   }
   vstore(db, dB);
@@ -448,7 +449,6 @@ const FastKernels& kernels() {
     const FastKernels& l = loops();
     t.bn_forward = l.bn_forward;  // memory-bound: the compiler's vectorised loops are as fast
     t.bn_backward = l.bn_backward;
-    if (kLanes < 16) t.conv2_backward = l.conv2_backward;
     return t;
   }();
   return table;
