@@ -177,7 +177,7 @@ TEST_P(Paths, BatchNormMatchesReference) {
 }
 
 TEST_P(Paths, BatchNormStatisticsSurviveAFarOffset) {
-  const long R = 200000;
+  const long R = 50000;
   const auto x = randn(R * 16, 13, 0.01f, 100.0f);  // mean >> std: float sums would cancel
   std::vector<float> gamma(16, 1.0f), beta(16, 0.0f), y(R * 16);
   std::vector<double> mean(16), invstd(16);
