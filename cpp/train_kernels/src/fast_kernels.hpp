@@ -120,15 +120,6 @@ GC_FAST vi16 splati(int s) {
   for (int q = 0; q < kParts; ++q) v.p[q] = vi{} + s;
   return v;
 }
-GC_FAST float hsum(v16 v) {
-  vf a = v.p[0];
-  for (int q = 1; q < kParts; ++q) a += v.p[q];
-  float t[kLanes];
-  std::memcpy(t, &a, sizeof t);
-  for (int w = kLanes / 2; w > 0; w /= 2)  // a halving tree
-    for (int l = 0; l < w; ++l) t[l] += t[l + w];
-  return t[0];
-}
 // Weight layout changes (once per call), through a plain array.
 template <class F>
 GC_FAST v16 gather16(F at) {
@@ -211,51 +202,101 @@ void conv_pool_forward(const float* x, const float* w, const float* bias, float*
   }
 }
 
-// Backward for one input feature (FI = 1), vectorised over the 16 filters. dx positions finish in
-// order: after pooled output j the window's first P positions get no more contributions, the other
-// M - P are carried to the next j, so each dx sample is one horizontal sum.
+// Backward for one input feature (FI = 1), vectorised over the filters, one native vector (kLanes
+// filters) at a time and in two passes per row, so each pass's accumulators stay in registers on
+// every target: dw (K accumulators), then dx, whose positions finish in order: after pooled output
+// j the window's first P positions get no more contributions, the other M - P are carried to the
+// next j, so each dx sample is one horizontal sum per filter group.
+GC_FAST float hsum_part(vf a) {
+  float t[kLanes];
+  std::memcpy(t, &a, sizeof t);
+  for (int w = kLanes / 2; w > 0; w /= 2)
+    for (int l = 0; l < w; ++l) t[l] += t[l + w];
+  return t[0];
+}
+GC_FAST vf part_grad(const float* g, const float* out, bool has_slope, float slope) {
+  const vf gv = *reinterpret_cast<const vfu*>(g);
+  return has_slope ? (*reinterpret_cast<const vfu*>(out) > vf{} ? gv : gv * slope) : gv;
+}
+GC_FAST vi part_phase(const std::uint8_t* p) {
+  vi a;
+  for (int l = 0; l < kLanes; ++l) a[l] = p[l];
+  return a;
+}
+
+// Filters per group: one native vector where that keeps the accumulators in registers (AVX2,
+// AVX-512), all 16 at once on 4-lane targets, where per-vector passes cost more in horizontal sums.
+constexpr int kNarrowGroup = kLanes >= 8 ? 1 : kParts;
+
 template <int P, int K>
 void conv_pool_backward_narrow(const float* x, const float* w, const float* out, const std::uint8_t* arg,
                                const float* g, float* dx, float* dw, float* db, const ConvPoolShape& s,
                                bool has_slope, float slope) {
-  constexpr int M = P + K - 1, C = M - P;
-  v16 W[K], dW[K];
-  for (int k = 0; k < K; ++k) {
-    W[k] = gather16([&](int o) { return w[o * K + k]; });
-    dW[k] = v16{};
+  constexpr int M = P + K - 1, C = M - P, G = kNarrowGroup;
+  vf W[kParts][K], dW[kParts][K], dB[kParts];
+  for (int q = 0; q < kParts; ++q) {
+    for (int k = 0; k < K; ++k) {
+      for (int l = 0; l < kLanes; ++l) W[q][k][l] = w[(q * kLanes + l) * K + k];
+      dW[q][k] = vf{};
+    }
+    dB[q] = vf{};
   }
-  v16 dB = v16{};
   for (long n = 0; n < s.n; ++n) {
     const float* xn = x + n * s.t;
     float* dxn = dx ? dx + n * s.t : nullptr;
-    v16 carry[C > 0 ? C : 1];
-    for (int c = 0; c < C; ++c) carry[c] = v16{};
-    for (long j = 0; j < s.j; ++j) {
-      const long at = (n * s.j + j) * 16;
-      const v16 gv = leaky_grad(g + at, out + at, has_slope, slope);
-      dB += gv;
-      const vi16 a = load_phase(arg + at);
-      v16 gz[P];
-      for (int r = 0; r < P; ++r) gz[r] = select(a == splati(r), gv, v16{});
-      const float* xw = xn + j * P;
-      for (int k = 0; k < K; ++k)
-        for (int r = 0; r < P; ++r) dW[k] += gz[r] * xw[r + k];
+    if (dxn) std::memset(dxn, 0, sizeof(float) * static_cast<std::size_t>(s.t));
+    for (int q0 = 0; q0 < kParts; q0 += G) {
+      const long base = n * s.j * 16 + q0 * kLanes;
+      vf dWq[G][K], dBq[G];
+      for (int u = 0; u < G; ++u) {
+        for (int k = 0; k < K; ++k) dWq[u][k] = vf{};
+        dBq[u] = vf{};
+      }
+      for (long j = 0; j < s.j; ++j) {  // pass 1: dw, db
+        const float* xw = xn + j * P;
+        for (int u = 0; u < G; ++u) {
+          const long at = base + j * 16 + u * kLanes;
+          const vf gv = part_grad(g + at, out + at, has_slope, slope);
+          dBq[u] += gv;
+          const vi a = part_phase(arg + at);
+          for (int r = 0; r < P; ++r) {
+            const vf gz = a == r ? gv : vf{};
+            for (int k = 0; k < K; ++k) dWq[u][k] += gz * xw[r + k];
+          }
+        }
+      }
+      for (int u = 0; u < G; ++u) {
+        for (int k = 0; k < K; ++k) dW[q0 + u][k] += dWq[u][k];
+        dB[q0 + u] += dBq[u];
+      }
       if (!dxn) continue;
-      v16 tmp[M];
-      for (int m = 0; m < M; ++m) tmp[m] = m < C ? carry[m] : v16{};
-      for (int r = 0; r < P; ++r)
-        for (int k = 0; k < K; ++k) tmp[r + k] += gz[r] * W[k];
-      float* dxw = dxn + j * P;
-      for (int m = 0; m < P; ++m) dxw[m] = hsum(tmp[m]);
-      for (int c = 0; c < C; ++c) carry[c] = tmp[P + c];
+      vf carry[C > 0 ? C : 1];
+      for (int c = 0; c < C; ++c) carry[c] = vf{};
+      for (long j = 0; j < s.j; ++j) {  // pass 2: dx (the group's filters summed before the lanes)
+        vf tmp[M];
+        for (int m = 0; m < M; ++m) tmp[m] = m < C ? carry[m] : vf{};
+        for (int u = 0; u < G; ++u) {
+          const long at = base + j * 16 + u * kLanes;
+          const vf gv = part_grad(g + at, out + at, has_slope, slope);
+          const vi a = part_phase(arg + at);
+          for (int r = 0; r < P; ++r) {
+            const vf gz = a == r ? gv : vf{};
+            for (int k = 0; k < K; ++k) tmp[r + k] += gz * W[q0 + u][k];
+          }
+        }
+        float* dxw = dxn + j * P;
+        for (int m = 0; m < P; ++m) dxw[m] += hsum_part(tmp[m]);
+        for (int c = 0; c < C; ++c) carry[c] = tmp[P + c];
+      }
+      long t = s.j * P;
+      for (int c = 0; c < C && t < s.t; ++c, ++t) dxn[t] += hsum_part(carry[c]);
     }
-    if (!dxn) continue;
-    long t = s.j * P;
-    for (int c = 0; c < C && t < s.t; ++c, ++t) dxn[t] = hsum(carry[c]);
-    for (; t < s.t; ++t) dxn[t] = 0.0f;
   }
-  vstore(db, dB);
-  for (int k = 0; k < K; ++k) scatter16(dW[k], [&](int o) -> float& { return dw[o * K + k]; });
+  for (int q = 0; q < kParts; ++q)
+    for (int l = 0; l < kLanes; ++l) {
+      db[q * kLanes + l] = dB[q][l];
+      for (int k = 0; k < K; ++k) dw[(q * kLanes + l) * K + k] = dW[q][k][l];
+    }
 }
 
 // Backward for 16 input features, vectorised over them. Only the saved phase of each filter gets a
@@ -434,55 +475,24 @@ void up_conv_backward_narrow(const float* z, const float* box, const float* out,
 
 }  // namespace
 
-const FastKernels& loops();
-
-// Per kernel, whichever of the two measured faster on this instruction set (bench_train_kernels;
-// figures in docs/model.md).
+// The explicit-vector kernels, and batch norm as the generic loops at 16 channels compiled for this
+// instruction set: memory-bound, and the compiler's vectorised loops measured as fast as explicit
+// vectors (bench_train_kernels; docs/model.md).
 const FastKernels& kernels() {
-  static const FastKernels table = [] {
-    FastKernels t{
-        conv_pool_forward<5, 6, 1>,    conv_pool_forward<5, 5, 16>,   conv_pool_backward_narrow<5, 6>,
-        conv_pool_backward_wide<5, 5>, nullptr,                       nullptr,
-        up_conv_forward_wide<5, 9>,    up_conv_forward_narrow<5, 10>, up_conv_backward_wide<5, 9>,
-        up_conv_backward_narrow<5, 10>,
-    };
-    const FastKernels& l = loops();
-    t.bn_forward = l.bn_forward;  // memory-bound: the compiler's vectorised loops are as fast
-    t.bn_backward = l.bn_backward;
-    return t;
-  }();
-  return table;
-}
-
-const FastKernels& loops() {
   static const FastKernels table{
-      [](const float* x, const float* w, const float* b, float* o, std::uint8_t* a, const ConvPoolShape& s, bool h,
-         float sl) { conv_pool_forward_generic<float, 5, 6, 1, 16>(x, w, b, o, a, s, h, sl); },
-      [](const float* x, const float* w, const float* b, float* o, std::uint8_t* a, const ConvPoolShape& s, bool h,
-         float sl) { conv_pool_forward_generic<float, 5, 5, 16, 16>(x, w, b, o, a, s, h, sl); },
-      [](const float* x, const float* w, const float* o, const std::uint8_t* a, const float* g, float* dx, float* dw,
-         float* db, const ConvPoolShape& s, bool h, float sl) {
-        conv_pool_backward_narrow_generic<float, 5, 6, 1, 16>(x, w, o, a, g, dx, dw, db, s, h, sl);
-      },
-      [](const float* x, const float* w, const float* o, const std::uint8_t* a, const float* g, float* dx, float* dw,
-         float* db, const ConvPoolShape& s, bool h, float sl) {
-        conv_pool_backward_wide_generic<float, 5, 5, 16, 16>(x, w, o, a, g, dx, dw, db, s, h, sl);
-      },
+      conv_pool_forward<5, 6, 1>,
+      conv_pool_forward<5, 5, 16>,
+      conv_pool_backward_narrow<5, 6>,
+      conv_pool_backward_wide<5, 5>,
       [](const float* x, const float* ga, const float* be, float* y, double* m, double* is, long r, double e) {
         batch_norm_forward<float, 16>(x, ga, be, y, m, is, r, 16, e);
       },
       [](const float* x, const float* g, const float* ga, const double* m, const double* is, float* dx, float* dg,
          float* db, long r) { batch_norm_backward<float, 16>(x, g, ga, m, is, dx, dg, db, r, 16); },
-      [](const float* z, const float* box, const float* b, float* o, const UpConvShape& s, bool h, float sl, float*) {
-        up_conv_forward_generic<float>(z, box, b, o, s, h, sl);
-      },
-      [](const float* z, const float* box, const float* b, float* o, const UpConvShape& s, bool h, float sl, float*) {
-        up_conv_forward_generic<float>(z, box, b, o, s, h, sl);
-      },
-      [](const float* z, const float* box, const float* o, const float* g, float* dz, float* dbox, float* db,
-         const UpConvShape& s, bool h, float sl, float*) { up_conv_backward_generic<float>(z, box, o, g, dz, dbox, db, s, h, sl); },
-      [](const float* z, const float* box, const float* o, const float* g, float* dz, float* dbox, float* db,
-         const UpConvShape& s, bool h, float sl, float*) { up_conv_backward_generic<float>(z, box, o, g, dz, dbox, db, s, h, sl); },
+      up_conv_forward_wide<5, 9>,
+      up_conv_forward_narrow<5, 10>,
+      up_conv_backward_wide<5, 9>,
+      up_conv_backward_narrow<5, 10>,
   };
   return table;
 }

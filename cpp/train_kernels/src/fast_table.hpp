@@ -36,12 +36,11 @@ struct FastKernels {
 
 inline long up_scratch_floats(const UpConvShape& s) { return s.l * 16 + 16; }
 
-// kernels(): the explicit-vector kernels; loops(): the generic loops at compile-time shapes,
-// vectorised by the compiler for the same instruction set.
-namespace portable { const FastKernels& kernels(); const FastKernels& loops(); }
+// Call only where path_supported(): each table's code runs that instruction set's instructions.
+namespace portable { const FastKernels& kernels(); }
 #if defined(__x86_64__)
-namespace avx2 { const FastKernels& kernels(); const FastKernels& loops(); }
-namespace avx512 { const FastKernels& kernels(); const FastKernels& loops(); }
+namespace avx2 { const FastKernels& kernels(); }
+namespace avx512 { const FastKernels& kernels(); }
 #endif
 
 }  // namespace gaitcast::train_kernels
