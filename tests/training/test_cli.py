@@ -58,13 +58,22 @@ def test_train_cli_on_real_uci_data(tmp_path, shared_data):
 def test_bench_train_writes_the_figures(tmp_path, capsys):
     js = tmp_path / "b.json"
     rc = main(["bench", "train", "--batch", "8", "--channels", "2", "--length", "300", "--steps", "1",
-               "--no-pipeline", "--json", str(js)])
+               "--no-pipeline", "--profile", "--json", str(js)])
     assert rc == 0
     fig = json.loads(js.read_text())
-    for k in ("samples_per_s", "efficiency", "speedup_vs_plain", "plain_samples_per_s", "matmul_gflops"):
+    for k in ("samples_per_s", "efficiency", "speedup_vs_plain", "plain_samples_per_s", "matmul_gflops",
+              "matmul_cpu_gflops", "cpu_efficiency"):
         assert fig[k] > 0, k
     assert fig["max_abs_output_diff_vs_plain"] < 1e-3
-    assert "speed-up" in capsys.readouterr().out
+    from gaitcast.training.models import kernels
+
+    assert fig["kernel_path"] == kernels.active_path() and fig["cpu"] == kernels.cpu_model()
+    pr = fig["profile_ms"]  # every kernel of the model was timed, and the parts add up
+    assert set(pr["by_kernel"]) == {f"{k}_{d}" for k in ("conv_pool", "batch_norm", "up_conv")
+                                    for d in ("forward", "backward")}
+    assert 0 < pr["kernels"] < pr["step"] and pr["forward"] + pr["backward"] + pr["adam"] <= pr["step"] + 1
+    out = capsys.readouterr().out
+    assert "speed-up" in out and f"on the {fig['kernel_path']} path" in out
 
 
 def test_train_dry_run_prints_the_plan_train_pipeline_follows(tmp_path, tiny_folder, tiny_dataset, capsys):

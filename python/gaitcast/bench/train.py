@@ -22,6 +22,8 @@ def register(sub) -> None:
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1, pinned to one core: the goals are per core; 0 = all cores)")
     p.add_argument("--no-pipeline", action="store_true", help="skip the real-window pipeline measurement")
+    p.add_argument("--profile", action="store_true",
+                   help="also split the fast step's thread CPU time: forward, backward, Adam, each C++ kernel")
     add_json_arg(p)
     p.set_defaults(func=run)
 
@@ -31,7 +33,7 @@ def _median(xs):
     return xs[len(xs) // 2]
 
 
-def matmul_flops(n: int = 1024, reps: int = 10) -> float:
+def matmul_flops(n: int = 1024, reps: int = 10, clock=time.perf_counter) -> float:
     import torch
 
     a, b = torch.randn(n, n), torch.randn(n, n)
@@ -40,9 +42,9 @@ def matmul_flops(n: int = 1024, reps: int = 10) -> float:
         torch.mm(a, b, out=c)
     best = float("inf")
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0 = clock()
         torch.mm(a, b, out=c)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return 2 * n ** 3 / best
 
 
@@ -59,6 +61,10 @@ def run(args) -> int:
 
     if args.batch < 2 or args.steps < 1:
         raise ConfigError("--batch must be >= 2 and --steps >= 1")
+    try:  # before any work: a forced kernel path this CPU cannot run is the user's error to fix
+        path = kernels.active_path()
+    except (RuntimeError, ValueError) as e:
+        raise ConfigError(str(e)) from None
     if args.threads == 1:
         pin_one_core()
     if args.threads > 0:
@@ -85,7 +91,6 @@ def run(args) -> int:
             opt.step()
         return step
 
-    path = kernels.active_path()  # raises here, before any timing, if GAITCAST_TRAIN_KERNELS cannot run
     sp, sf = stepper(plain), stepper(fast)
     sp(), sf()  # warm-up (allocator, kernels)
     tp, tf, mms = [], [], []
@@ -114,12 +119,56 @@ def run(args) -> int:
     print(f"  model {figures['model_gflops']:.1f} GFLOP/s of matmul {figures['matmul_gflops']:.1f} GFLOP/s: "
           f"efficiency {figures['efficiency']:.3f}")
     print(f"  outputs vs plain: max |diff| {diff:.2e}")
+    if args.profile and torch.get_num_threads() != 1:
+        print("  --profile: thread CPU time counts one thread only; run it with --threads 1")
+    elif args.profile:
+        figures["profile_ms"] = _profile(fast, x, tg, ta, tm, args.steps)
+        pr = figures["profile_ms"]
+        # the same ratio in thread CPU time (one thread), which load from other processes distorts less
+        mm_cpu = matmul_flops(reps=5, clock=time.thread_time)
+        figures["matmul_cpu_gflops"] = round(mm_cpu / 1e9, 2)
+        figures["cpu_efficiency"] = round(fl["train"] * B / (pr["step"] / 1e3) / mm_cpu, 3)
+        print(f"  fast step, thread CPU ms: forward {pr['forward']:.0f}, backward {pr['backward']:.0f}, "
+              f"Adam {pr['adam']:.0f}; C++ kernels {pr['kernels']:.0f} ({pr['kernels'] / pr['step']:.0%} of "
+              f"{pr['step']:.0f}), the rest (GEMMs, torch ops, autograd) {pr['step'] - pr['kernels']:.0f}")
+        print("    " + ", ".join(f"{k} {v:.0f}" for k, v in pr["by_kernel"].items()))
+        print(f"  in thread CPU time: {B / pr['step'] * 1e3:.1f} samples/s, matmul {figures['matmul_cpu_gflops']:.1f} "
+              f"GFLOP/s: efficiency {figures['cpu_efficiency']:.3f}")
     if not args.no_pipeline:
         figures.update(_pipeline(fast, stepper, B, C, L, args.steps, tf))
         print(f"  real windows  {figures['pipeline_samples_per_s']:8.1f} samples/s = "
               f"{figures['pipeline_ratio']:.3f} x random tensors ({figures['random_samples_per_s']:.1f})")
     write_json(args.json, figures)
     return 0
+
+
+def _profile(model, x, g, am, mk, steps):
+    """Thread CPU time of the fast training step, split into forward, backward, Adam and the C++
+    kernels (median step)."""
+    import torch
+    import torch.nn.functional as F
+
+    from gaitcast.training.models import kernels
+
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4, betas=(0.9, 0.99))
+    rows = []
+    for i in range(steps + 1):
+        with kernels.timed_kernels() as kt:
+            t0 = time.thread_time()
+            opt.zero_grad(set_to_none=True)
+            o = model(x)
+            loss = F.mse_loss(o["pattern"], g) + F.mse_loss(o["amplitude"], am) + F.mse_loss(o["mask"], mk)
+            t1 = time.thread_time()
+            loss.backward()
+            t2 = time.thread_time()
+            opt.step()
+            t3 = time.thread_time()
+        if i:  # the first step warms up
+            rows.append((t3 - t0, t1 - t0, t2 - t1, t3 - t2, dict(kt)))
+    step, fwd, bwd, adam, kt = sorted(rows, key=lambda r: r[0])[len(rows) // 2]
+    by = {k: round(1e3 * v, 1) for k, v in sorted(kt.items(), key=lambda kv: -kv[1])}
+    return {"step": round(1e3 * step, 1), "forward": round(1e3 * fwd, 1), "backward": round(1e3 * bwd, 1),
+            "adam": round(1e3 * adam, 1), "kernels": round(sum(by.values()), 1), "by_kernel": by}
 
 
 def _pipeline(model, stepper, B, C, L, steps, _):

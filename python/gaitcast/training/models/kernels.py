@@ -75,3 +75,32 @@ def keep_freed_memory() -> None:
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
     mallopt(_M_MMAP_MAX, 0)
     mallopt(_M_TRIM_THRESHOLD, 2 ** 31 - 1)
+
+
+@contextlib.contextmanager
+def timed_kernels():
+    """Inside the block, the fast layers' kernel calls are timed in thread CPU seconds (not wall
+    time, so load from other processes inflates it less). Yields {kernel name: seconds}, summed."""
+    import time
+
+    from gaitcast.training.models import layers  # deferred: layers imports this module
+
+    totals: dict[str, float] = {}
+
+    class _Timed:
+        def __getattr__(self, name):
+            f = getattr(K, name)
+
+            def call(*a, **kw):
+                t = time.thread_time()
+                try:
+                    return f(*a, **kw)
+                finally:
+                    totals[name] = totals.get(name, 0.0) + time.thread_time() - t
+            return call
+
+    old, layers._kernels = layers._kernels, _Timed()
+    try:
+        yield totals
+    finally:
+        layers._kernels = old
