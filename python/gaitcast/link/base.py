@@ -5,7 +5,7 @@ import abc
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from gaitcast.errors import GaitcastError
 from gaitcast.link.protocol import Config, Status, Telemetry
@@ -13,16 +13,6 @@ from gaitcast.link.protocol import Config, Status, Telemetry
 
 class LinkError(GaitcastError):
     """The link failed: the device did not answer, refused a command, or the port vanished."""
-
-
-def now_us() -> int:
-    """CLOCK_MONOTONIC microseconds modulo 2^32: the time base shared with the device."""
-    return (time.monotonic_ns() // 1000) & 0xFFFFFFFF
-
-
-def wrap_diff_us(later: int, earlier: int) -> int:
-    d = (later - earlier) & 0xFFFFFFFF
-    return d - (1 << 32) if d >= 1 << 31 else d
 
 
 @dataclass
@@ -72,8 +62,11 @@ class Link(abc.ABC):
     calls never wait: send_target writes one frame and returns its sequence number; poll returns
     the telemetry that has arrived.
     """
-
     timeout_s: float = 0.5
+    # Capabilities (python-can puts fileno() on BusABC the same way): what the session may ask
+    # of any link without knowing which one it is.
+    kind: str = "none"            # "uart", "can" or "none"
+    has_device: bool = True       # False for NullLink: nothing answers, so silence is no fault
 
     def __init__(self) -> None:
         self.stats = LinkStats()
@@ -91,7 +84,8 @@ class Link(abc.ABC):
     @abc.abstractmethod
     def clear_faults(self) -> Status: ...
     @abc.abstractmethod
-    def get_status(self) -> Status: ...
+    def get_status(self, timeout_s: float | None = None) -> Status:
+        """STATUS from the device, waiting at most `timeout_s` (default: the link's timeout_s)."""
     @abc.abstractmethod
     def get_config(self) -> Config: ...
     @abc.abstractmethod
@@ -107,6 +101,17 @@ class Link(abc.ABC):
     @abc.abstractmethod
     def close(self) -> None: ...
 
+    def fileno(self) -> int | None:
+        """A descriptor that becomes readable when the device answers (for select()); None if the
+        link has none."""
+        return None
+
+    @property
+    def angle_at_enable(self) -> float | None:
+        """The joint's angle as the device reported it at the last ENABLE, where the protocol
+        carries one (CAN MIT mode's ENTER reply); None otherwise."""
+        return None
+
     def __enter__(self):
         return self
 
@@ -115,7 +120,6 @@ class Link(abc.ABC):
 
     @staticmethod
     def _merge_config(current: Config, config: Config | None, fields: dict) -> Config:
-        from dataclasses import replace
         if config is not None and fields:
             raise TypeError("set_config takes a Config or keyword fields, not both")
         bad = set(fields) - {"watchdog_ms", "min_angle_deg", "max_angle_deg", "max_rate_dps"}

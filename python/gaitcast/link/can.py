@@ -18,19 +18,21 @@ from collections import deque
 
 
 from gaitcast.errors import ConfigError
-from gaitcast.link import mit
-from gaitcast.link import protocol as P
-from gaitcast.link.base import Link, LinkError, now_us, wrap_diff_us
+from gaitcast.link import mit, protocol as P
+from gaitcast.link.base import Link, LinkError
+from gaitcast.clock import wire_diff_us, wire_us
 
 
 class CanLink(Link):
+    kind = "can"
+
     def __init__(self, interface: str, channel: str, profile: str = "legacy",
                  motor: str = "AK80-9", motor_id: int = 1, gear_ratio: float = 1.0,
                  offset_rad: float = 0.0, kp: float = 100.0, kd: float = 2.0,
                  bitrate: int = 1_000_000, timeout_s: float = 0.5,
                  motor_range: mit.MotorRange | None = None, **bus_options) -> None:
         super().__init__()
-        import can
+        import can  # deferred: python-can (CAN links only)
 
         if profile not in mit.PROFILES:
             raise ConfigError(f"unknown CAN profile {profile!r}: use {' or '.join(mit.PROFILES)}")
@@ -66,14 +68,14 @@ class CanLink(Link):
         self._outstanding: deque = deque(maxlen=256)  # (seq, t_emg_us, t_send_us, clamp bits)
         self._last_reply: mit.MotorReply | None = None
         self._last_cmd_angle: float | None = None
-        self.angle_at_enable: float | None = None   # knee angle in the last ENTER reply (deg)
+        self._angle_at_enable: float | None = None   # knee angle in the last ENTER reply (deg)
         self._last_cmd_us = 0
         self._last_frame = None
         self._telemetry: list[P.Telemetry] = []
 
     # -- frames
     def _send(self, data: bytes) -> None:
-        import can
+        import can  # deferred: python-can (CAN links only)
         try:
             self.bus.send(can.Message(arbitration_id=self._cmd_id, is_extended_id=self._cmd_ext,
                                       data=data), timeout=self._send_timeout)
@@ -108,15 +110,16 @@ class CanLink(Link):
             self.stats.received += 1
             self.stats.heard()
             self._last_reply = rep
-            out.append((rep, now_us()))
+            out.append((rep, wire_us()))
         return out
 
-    def _exchange(self, data: bytes) -> mit.MotorReply:
+    def _exchange(self, data: bytes, timeout_s: float | None = None) -> mit.MotorReply:
         """Send one frame and wait for its reply (blocking commands only)."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         self.poll()  # account for what is already in flight
         n_before = len(self._outstanding)
         self._send(data)
-        deadline = time.monotonic() + self.timeout_s
+        deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             for rep, t in self._recv_all():
                 if self._outstanding and n_before:
@@ -127,13 +130,13 @@ class CanLink(Link):
             time.sleep(0.0002)
         self.stats.error("timeout")
         raise LinkError(f"no answer from motor {self.motor_id} on {self.interface}:{self.channel}"
-                        f" within {self.timeout_s * 1000:.0f} ms: is it powered, on this bus, "
+                        f" within {timeout_s * 1000:.0f} ms: is it powered, on this bus, "
                         f"with this ID and profile ({self.profile})?")
 
     # -- status
     def _status(self) -> P.Status:
         return P.Status(self._state, self._faults, self.stats.received & 0xFFFF,
-                        self.stats.errors.get("crc", 0), self.stats.errors.get("frame", 0), now_us())
+                        self.stats.errors.get("crc", 0), self.stats.errors.get("frame", 0), wire_us())
 
     def _check_faults(self, rep: mit.MotorReply) -> None:
         hot = rep.error == 1 or (rep.temperature_c is not None and rep.temperature_c > 80.0)
@@ -150,9 +153,9 @@ class CanLink(Link):
             raise LinkError("motor reports over-temperature: let it cool, then clear_faults()")
         self._state = P.ACTIVE
         self._outstanding.clear()
-        self.angle_at_enable = self.map.to_knee(rep.p)
-        self._last_cmd_angle = self.angle_at_enable  # rate-limit from the measured angle
-        self._last_cmd_us = now_us()
+        self._angle_at_enable = self.map.to_knee(rep.p)
+        self._last_cmd_angle = self._angle_at_enable  # rate-limit from the measured angle
+        self._last_cmd_us = wire_us()
         return self._status()
 
     def disable(self) -> P.Status:
@@ -167,9 +170,22 @@ class CanLink(Link):
             self._state = P.IDLE
         return self._status()
 
-    def get_status(self) -> P.Status:
-        self.ping()
+    def get_status(self, timeout_s: float | None = None) -> P.Status:
+        self.ping(timeout_s)
         return self._status()
+
+    @property
+    def angle_at_enable(self) -> float | None:
+        return self._angle_at_enable
+
+    def fileno(self) -> int | None:
+        # slcan reads a serial port; socketcan has a socket; `virtual` has neither.
+        ser = getattr(self.bus, "serialPortOrig", None)
+        try:
+            fd = ser.fileno() if ser is not None else self.bus.fileno()
+        except (NotImplementedError, AttributeError, OSError, ValueError):
+            return None
+        return fd if isinstance(fd, int) and fd >= 0 else None
 
     def get_config(self) -> P.Config:
         return self._config
@@ -185,12 +201,12 @@ class CanLink(Link):
         self._config = cfg
         return cfg
 
-    def ping(self) -> float:
+    def ping(self, timeout_s: float | None = None) -> float:
         # The last command again when active (idempotent); a zero-gain command otherwise.
         data = self._last_frame if self._state == P.ACTIVE and self._last_frame else \
             mit.pack_command(self.profile, self.range, 0.0, 0.0, 0.0, 0.0, 0.0)
         t0 = time.monotonic()
-        rep = self._exchange(data)
+        rep = self._exchange(data, timeout_s)
         self._check_faults(rep)
         return time.monotonic() - t0
 
@@ -201,7 +217,7 @@ class CanLink(Link):
             raise ConfigError(f"target angle {angle_deg} / velocity {velocity_dps} is not finite")
         seq = self.next_seq()
         self._check_watchdog()
-        t = now_us()
+        t = wire_us()
         if self._state != P.ACTIVE:
             self.stats.error(f"nack_{P.NACK_NOT_ENABLED}")
             return seq  # as the UART device would NACK: nothing is sent
@@ -213,7 +229,7 @@ class CanLink(Link):
         v = min(max(velocity_dps, -c.max_rate_dps), c.max_rate_dps)
         if v != velocity_dps:
             clamp |= P.FAULT_RATE_CLAMP
-        dt = max(wrap_diff_us(t, self._last_cmd_us), 1000) / 1e6
+        dt = max(wire_diff_us(t, self._last_cmd_us), 1000) / 1e6
         step = c.max_rate_dps * dt
         prev = self._last_cmd_angle if self._last_cmd_angle is not None else a
         if abs(a - prev) > step:
@@ -232,7 +248,7 @@ class CanLink(Link):
             self.stats.error("unmatched")
             return
         seq, t_emg, t_send, clamp = self._outstanding.popleft()
-        lat = wrap_diff_us(t_rx, t_send)
+        lat = wire_diff_us(t_rx, t_send)
         self.stats.latencies_us.append(lat)
         self._check_faults(rep)
         self._faults = (self._faults & ~(P.FAULT_JOINT_CLAMP | P.FAULT_RATE_CLAMP)) | clamp
@@ -248,7 +264,7 @@ class CanLink(Link):
         if self._state != P.ACTIVE:
             return
         wd_s = self._config.watchdog_ms / 1000
-        idle = wrap_diff_us(now_us(), self._last_cmd_us) / 1e6 > wd_s
+        idle = wire_diff_us(wire_us(), self._last_cmd_us) / 1e6 > wd_s
         unanswered = bool(self._outstanding) and self.stats.silent_for_s() > wd_s
         if idle or unanswered:
             self._state = P.SAFE

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from enum import IntEnum, IntFlag
+
+from gaitcast.limits import DEFAULT_LIMITS, Limits
 
 HEAD, TAIL = 0xAA, 0xBB
 MAX_LEN = 64  # CMD + PAYLOAD
@@ -25,14 +28,40 @@ COMMAND_NAMES = {
     CONFIG: "CONFIG", NACK: "NACK",
 }
 
-STATE_NAMES = {0: "IDLE", 1: "ACTIVE", 2: "SAFE", 3: "FAULT"}
-IDLE, ACTIVE, SAFE, FAULT = 0, 1, 2, 3
+class DeviceState(IntEnum):
+    """The device's state byte in STATUS and TELEMETRY (docs/protocol.md)."""
+    IDLE = 0
+    ACTIVE = 1
+    SAFE = 2
+    FAULT = 3
 
-FAULT_WATCHDOG, FAULT_JOINT_CLAMP, FAULT_RATE_CLAMP = 1 << 0, 1 << 1, 1 << 2
-FAULT_LINK, FAULT_OVER_TEMP, FAULT_TRACKING = 1 << 3, 1 << 4, 1 << 5
-FAULT_NAMES = {FAULT_WATCHDOG: "watchdog", FAULT_JOINT_CLAMP: "joint_clamp",
-               FAULT_RATE_CLAMP: "rate_clamp", FAULT_LINK: "link_errors",
-               FAULT_OVER_TEMP: "over_temperature", FAULT_TRACKING: "tracking_error"}
+
+class DeviceFault(IntFlag):
+    """The device's fault bits in STATUS and TELEMETRY (docs/protocol.md)."""
+    WATCHDOG = 1 << 0
+    JOINT_CLAMP = 1 << 1
+    RATE_CLAMP = 1 << 2
+    LINK_ERRORS = 1 << 3
+    OVER_TEMPERATURE = 1 << 4
+    TRACKING_ERROR = 1 << 5
+
+
+IDLE, ACTIVE, SAFE, FAULT = DeviceState.IDLE, DeviceState.ACTIVE, DeviceState.SAFE, DeviceState.FAULT
+STATE_NAMES = {s.value: s.name for s in DeviceState}
+FAULT_WATCHDOG, FAULT_JOINT_CLAMP, FAULT_RATE_CLAMP = DeviceFault.WATCHDOG, DeviceFault.JOINT_CLAMP, DeviceFault.RATE_CLAMP
+FAULT_LINK, FAULT_OVER_TEMP, FAULT_TRACKING = DeviceFault.LINK_ERRORS, DeviceFault.OVER_TEMPERATURE, DeviceFault.TRACKING_ERROR
+FAULT_NAMES = {f.value: f.name.lower() for f in DeviceFault}
+
+
+def state_name(state: int) -> str:
+    try:
+        return DeviceState(int(state)).name
+    except ValueError:
+        return f"unknown({state})"
+
+
+def fault_names(faults: int) -> list[str]:
+    return [f.name.lower() for f in DeviceFault if int(faults) & f]
 
 NACK_UNKNOWN_CMD, NACK_BAD_LENGTH, NACK_NOT_ENABLED, NACK_OUT_OF_RANGE, NACK_STALE_SEQ = 1, 2, 3, 4, 5
 NACK_NAMES = {1: "unknown command", 2: "bad length", 3: "not enabled / wrong state",
@@ -73,10 +102,20 @@ def centi(x: float) -> int:
 
 @dataclass(frozen=True)
 class Config:
+    """SET_CONFIG / GET_CONFIG payload; the angle and rate defaults are `gaitcast.limits.DEFAULT_LIMITS`."""
     watchdog_ms: int = 150
-    min_angle_deg: float = 0.0
-    max_angle_deg: float = 120.0
-    max_rate_dps: float = 500.0
+    min_angle_deg: float = DEFAULT_LIMITS.min_deg
+    max_angle_deg: float = DEFAULT_LIMITS.max_deg
+    max_rate_dps: float = DEFAULT_LIMITS.max_rate_deg_s
+
+    @classmethod
+    def from_limits(cls, limits: Limits, watchdog_ms: int = 150) -> "Config":
+        limits.check_device()
+        return cls(watchdog_ms, limits.min_deg, limits.max_deg, limits.max_rate_deg_s)
+
+    @property
+    def limits(self) -> Limits:
+        return Limits(self.min_angle_deg, self.max_angle_deg, self.max_rate_dps)
 
     def pack(self) -> bytes:
         return _CONFIG.pack(self.watchdog_ms, centi(self.min_angle_deg), centi(self.max_angle_deg),
