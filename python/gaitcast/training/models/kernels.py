@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import time
 
 from gaitcast.training import _kernels as K  # noqa: F401  (re-exported for layers.py)
 
@@ -81,8 +82,6 @@ def keep_freed_memory() -> None:
 def timed_kernels():
     """Inside the block, the fast layers' kernel calls are timed in thread CPU seconds (not wall
     time, so load from other processes inflates it less). Yields {kernel name: seconds}, summed."""
-    import time
-
     from gaitcast.training.models import layers  # deferred: layers imports this module
 
     totals: dict[str, float] = {}
