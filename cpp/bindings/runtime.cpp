@@ -131,6 +131,7 @@ void bind_runtime(py::module_& m) {
   m.attr("FLAGS") = fl;
 
   m.def("sha256_file", &sha256_file_hex, py::arg("path"));
+  m.def("isa", &compiled_isa, "The instruction set gaitcast's own runtime code was compiled for");
   m.def("check_bundle", [](const std::string& dir) { load_bundle(dir); }, py::arg("dir"),
         "Read and check a bundle exactly as the runtime does (raises BundleError)");
   m.def(
@@ -230,6 +231,8 @@ void bind_runtime(py::module_& m) {
       .def_property_readonly("window_length", &Runtime::window_length)
       .def_property_readonly("stride", &Runtime::stride)
       .def_property_readonly("fs_hz", [](const Runtime& r) { return r.bundle().fs_hz; })
+      .def_property_readonly("precision", [](const Runtime& r) { return r.bundle().precision; })
+      .def_property_readonly("precision_measured", [](const Runtime& r) { return r.bundle().precision_measured; })
       .def_property_readonly("samples_seen", &Runtime::samples_seen)
       .def(
           "process",

@@ -223,6 +223,16 @@ Bundle load_bundle(const std::string& dir_in) {
       r.fail("quality", "needs flat_s, flat_eps, saturation_abs >= 0 and gap_tolerance_samples > 0");
   }
 
+  if (j.contains("quantization") && !j["quantization"].is_null())
+    b.precision = r.string(r.node(j, "", "quantization"), "quantization", "kind");
+  if (j.contains("precision_choice") && !j["precision_choice"].is_null()) {
+    const std::string chosen = r.string(r.node(j, "", "precision_choice"), "precision_choice", "chosen");
+    if (chosen != b.precision)
+      r.fail("precision_choice.chosen", "is '" + chosen + "' but the models are '" + b.precision +
+                                            "' (quantization.kind); re-export the bundle");
+    b.precision_measured = true;
+  }
+
   // Every file is checked before the caller builds anything from the bundle.
   if (b.has_timing) check_file(dir, b.timing);
   check_file(dir, b.model);

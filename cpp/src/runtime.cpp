@@ -205,4 +205,31 @@ void Runtime::predict(Prediction& p) {
   hist_.record(p.times);
 }
 
+std::string compiled_isa() {
+  std::string isa;
+#if defined(__x86_64__)
+  isa = "x86-64";
+#if defined(__AVX512F__)
+  isa += " AVX-512F";
+#elif defined(__AVX2__)
+  isa += " AVX2";
+#elif defined(__AVX__)
+  isa += " AVX";
+#else
+  isa += " baseline (SSE2)";
+#endif
+#if defined(__FMA__)
+  isa += "+FMA";
+#endif
+#elif defined(__aarch64__)
+  isa = "aarch64";
+#if defined(__ARM_NEON)
+  isa += " NEON";
+#endif
+#else
+  isa = "generic";
+#endif
+  return isa + " compiled code, no run-time dispatch (filter, window, masking, safety: scalar loops the compiler vectorises)";
+}
+
 }  // namespace gaitcast

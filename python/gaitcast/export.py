@@ -412,9 +412,19 @@ def _angle_export(net):
 
 
 def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw=None, int8: bool = False,
-               quantize: str = "none", accuracy_recording=None) -> dict:
+               quantize: str = "none", accuracy_recording=None, choice: dict | None = None) -> dict:
     """Export a run folder written by gaitcast.training (`load_run`) to a bundle; see export_models.
-    data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check."""
+    data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check.
+    quantize 'auto': the precision measured on this machine (gaitcast.bundle_choice.export_auto;
+    `choice` = its budget_deg / candidates / hops / log, `accuracy_recording` a Recording or a list)."""
+    if quantize == "auto":
+        from gaitcast.bundle_choice import export_auto
+
+        recs = accuracy_recording if isinstance(accuracy_recording, (list, tuple)) else \
+            [accuracy_recording] if accuracy_recording is not None else []
+        return export_auto(lambda kind, dst: export_run(run, dst, safety=safety, quality=quality, data_raw=data_raw,
+                                                        quantize=kind, accuracy_recording=recs[0] if recs else None),
+                           out, recs, overwrite=overwrite, **(choice or {}))
     try:
         from gaitcast.training.run import load_run
     except ImportError as e:

@@ -22,16 +22,20 @@ import numpy as np
 
 from gaitcast.errors import ConfigError
 
-KINDS = ("none", "int8", "w8")
+KINDS = ("none", "int8", "w8", "w8c")
 W8_BLOCK = 128
 W8_ACCURACY_LEVEL = 4
 W8_MIN_ELEMENTS = 65536  # smaller weights stay float32: reading them costs nothing next to the heads
+W8C_WEIGHT_MAX = 127  # int8 weights of w8c; 63 (7 bits) avoids AVX2 vpmaddubsw saturation (docs/bundle.md)
 
 SCHEMES = {
     "int8": "int8 dynamic: MatMul/Gemm weights int8 per output channel, activations int8 per tensor per hop",
     "w8": (f"w8: MatMul/Gemm weights with >= {W8_MIN_ELEMENTS} elements as com.microsoft.MatMulNBits, "
            f"8 bits, blocks of {W8_BLOCK} along K, symmetric (zero point 128), float32 scale per block, "
            f"accuracy_level {W8_ACCURACY_LEVEL} (activations int8 per block at run time); rest float32"),
+    "w8c": (f"w8c: MatMul/Gemm weights with >= {W8_MIN_ELEMENTS} elements as com.microsoft.DynamicQuantizeMatMul, "
+            f"int8 symmetric per output channel (|q| <= {W8C_WEIGHT_MAX}), float32 scale per channel, activations "
+            "uint8 per tensor per hop (MLAS int8 GEMM); rest float32"),
 }
 
 
@@ -46,7 +50,7 @@ def quantize(onnx_bytes: bytes, kind: str) -> bytes:
     check_kind(kind)
     if kind == "none":
         return onnx_bytes
-    return quantize_int8(onnx_bytes) if kind == "int8" else quantize_w8(onnx_bytes)
+    return {"int8": quantize_int8, "w8": quantize_w8, "w8c": quantize_w8c}[kind](onnx_bytes)
 
 
 def quantize_int8(onnx_bytes: bytes) -> bytes:
@@ -83,6 +87,29 @@ def _blockwise_q8(w_nk: np.ndarray, block: int):
     return q.astype(np.uint8), scale.astype(np.float32)
 
 
+def _blockwise_q4(w_nk: np.ndarray, block: int):
+    """(N, K) float -> MatMulNBits 4-bit blobs uint8 (N, K/block, block/2) (low nibble first) around 8
+    and float32 scales (N, K/block). Only for experiments/head_forms.py: 4 bits cost too much accuracy."""
+    N, K = w_nk.shape
+    kb = -(-K // block)
+    wp = np.zeros((N, kb * block), np.float64)
+    wp[:, :K] = w_nk
+    wb = wp.reshape(N, kb, block)
+    scale = np.abs(wb).max(-1) / 7.0
+    scale[scale == 0] = 1.0
+    q = (np.clip(np.rint(wb / scale[..., None]), -8, 7) + 8).astype(np.uint8)
+    return (q[..., 0::2] | (q[..., 1::2] << 4)).astype(np.uint8), scale.astype(np.float32)
+
+
+def per_channel_s8(w_kn: np.ndarray, weight_max: int = 127):
+    """(K, N) float -> int8 (K, N) symmetric per output column (|q| <= weight_max) and float32
+    scales (N,)."""
+    w = np.asarray(w_kn, np.float64)
+    scale = np.abs(w).max(0) / float(weight_max)
+    scale[scale == 0] = 1.0
+    return np.clip(np.rint(w / scale), -weight_max, weight_max).astype(np.int8), scale.astype(np.float32)
+
+
 def _weight_nk(node, inits):
     """(N, K) weight of a Gemm/MatMul whose weight is a constant, or None when the node is not a
     plain x @ W (+ b) that MatMulNBits expresses."""
@@ -99,6 +126,61 @@ def _weight_nk(node, inits):
     if at.get("transA", 0) or at.get("alpha", 1.0) != 1.0 or at.get("beta", 1.0) != 1.0:
         return None
     return w if at.get("transB", 0) else w.T
+
+
+def quantize_w8c(onnx_bytes: bytes, weight_max: int = W8C_WEIGHT_MAX) -> bytes:
+    """Every Gemm/MatMul with a large constant weight as com.microsoft.DynamicQuantizeMatMul: int8
+    weights symmetric per output channel (|q| <= weight_max), the activation row quantised to uint8
+    per tensor at run time, MLAS's int8 GEMM (the kernels int8 bundles use); the rest float32."""
+    import onnx
+    from onnx import helper, numpy_helper
+
+    m = onnx.load_from_string(onnx_bytes)
+    g = m.graph
+    inits = {t.name: t for t in g.initializer}
+    nodes, dropped, done = [], set(), 0
+    for n in g.node:
+        w = _weight_nk(n, inits) if n.op_type in ("Gemm", "MatMul") else None
+        if w is None:
+            nodes.append(n)
+            continue
+        N, K = w.shape
+        q, scale = per_channel_s8(w.T, weight_max)
+        base = n.input[1]
+        g.initializer.extend([numpy_helper.from_array(q, base + "_w8c"),
+                              numpy_helper.from_array(scale, base + "_w8c_scales"),
+                              numpy_helper.from_array(np.zeros(N, np.int8), base + "_w8c_zero")])
+        ins = [n.input[0], base + "_w8c", base + "_w8c_scales", base + "_w8c_zero"]
+        bias = n.input[2] if n.op_type == "Gemm" and len(n.input) > 2 and n.input[2] else None
+        if bias is not None and bias in inits and numpy_helper.to_array(inits[bias]).size == N:
+            b = numpy_helper.to_array(inits[bias]).reshape(N).astype(np.float32)
+            g.initializer.append(numpy_helper.from_array(b, base + "_w8c_bias"))
+            ins.append(base + "_w8c_bias")
+            bias = None
+        out = n.output[0]
+        mm_out = out + "_w8c_mm" if bias is not None else out
+        nodes.append(helper.make_node("DynamicQuantizeMatMul", ins, [mm_out], domain="com.microsoft",
+                                      name=(n.name or base) + "_w8c"))
+        if bias is not None:
+            nodes.append(helper.make_node("Add", [mm_out, bias], [out], name=(n.name or base) + "_w8c_bias"))
+        dropped.add(n.input[1])
+        if n.op_type == "Gemm" and len(n.input) > 2:
+            dropped.add(n.input[2])
+        done += 1
+    if not done:
+        raise ConfigError(f"no MatMul/Gemm with a constant weight of >= {W8_MIN_ELEMENTS} elements to quantise "
+                          "(w8c targets the fully connected heads); export with --quantize none")
+    del g.node[:]
+    g.node.extend(nodes)
+    still_used = {i for nd in nodes for i in nd.input} | {o.name for o in g.output}
+    keep = [t for t in g.initializer if t.name not in dropped or t.name in still_used]
+    del g.initializer[:]
+    g.initializer.extend(keep)
+    if not any(o.domain == "com.microsoft" for o in m.opset_import):
+        m.opset_import.append(helper.make_opsetid("com.microsoft", 1))
+    data = m.SerializeToString()
+    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
+    return data
 
 
 def quantize_w8(onnx_bytes: bytes, block: int = W8_BLOCK, accuracy_level: int = W8_ACCURACY_LEVEL) -> bytes:
@@ -156,10 +238,15 @@ def quantize_w8(onnx_bytes: bytes, block: int = W8_BLOCK, accuracy_level: int = 
 
 def weight_bytes(onnx_path) -> int:
     """Bytes of the constant tensors (weights) of an ONNX file: what a batch-1 run reads."""
+    return weight_bytes_of(Path(onnx_path).read_bytes())
+
+
+def weight_bytes_of(onnx_bytes: bytes) -> int:
+    """weight_bytes of a serialised model."""
     import onnx
     from onnx import numpy_helper
 
-    m = onnx.load(str(onnx_path))
+    m = onnx.load_from_string(onnx_bytes)
     return int(sum(len(t.raw_data) if t.raw_data else numpy_helper.to_array(t).nbytes for t in m.graph.initializer))
 
 

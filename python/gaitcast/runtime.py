@@ -75,6 +75,9 @@ class Runtime:
 
     channels = property(lambda self: self._impl.channels)
     window_length = property(lambda self: self._impl.window_length)
+    # 'none' (float32), 'w8' or 'int8'; precision_measured: chosen on a machine by --quantize auto
+    precision = property(lambda self: self._impl.precision)
+    precision_measured = property(lambda self: self._impl.precision_measured)
     stride = property(lambda self: self._impl.stride)
     fs = property(lambda self: self._impl.fs_hz)
     samples_seen = property(lambda self: self._impl.samples_seen)

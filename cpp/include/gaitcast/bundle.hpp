@@ -51,6 +51,8 @@ struct Bundle {
   SafetyLimits safety;
   QualityConfig quality;
   BundleModel timing, model;      // timing.file empty when has_timing is false
+  std::string precision = "none";  // quantization.kind ("none": float32); precision_choice.chosen agrees
+  bool precision_measured = false; // manifest holds a precision_choice (gaitcast export --quantize auto)
 
   int channel_count() const { return static_cast<int>(channels.size()); }
 };

@@ -100,4 +100,8 @@ class Runtime {
   StageHistograms hist_;
 };
 
+// The instruction set gaitcast's own runtime code was compiled for (the compiler's predefined
+// macros): it has no run-time dispatch of its own; the models' kernels are ONNX Runtime's.
+std::string compiled_isa();
+
 }  // namespace gaitcast

@@ -14,6 +14,7 @@ from pathlib import Path
 from gaitcast.bench._common import add_json_arg, pin_one_core, write_json
 
 STAGES = ("filter", "timing", "masking", "model", "safety", "total")
+BENCH_MUSCLES = ("RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL")
 
 
 def register(sub) -> None:
@@ -29,7 +30,7 @@ def register(sub) -> None:
                                   "the accuracy cost (RMSE of float32 vs quantised against the true angle)")
     p.add_argument("--recording", help="SUBJECT/TRIAL in --data (default: the first); a SUBJECT alone: latency on its "
                                        "first trial, the accuracy cost pooled over all its trials")
-    p.add_argument("--quantize", nargs="+", choices=("int8", "w8"), default=[], metavar="KIND",
+    p.add_argument("--quantize", nargs="+", choices=("int8", "w8", "w8c"), default=[], metavar="KIND",
                    help="also export quantised bundles (w8, int8) of the same models and measure them side by side")
     p.add_argument("--int8", action="store_true", help="same as --quantize int8")
     add_json_arg(p)
@@ -61,7 +62,7 @@ def _make_bundle(tmp, C: int, fs: float, raw, quantize: str = "none"):
     bins = 100
     p = (np.arange(bins) + 0.5) / bins
     mask = np.clip(np.stack([np.sin(2 * np.pi * (p + k / C)) for k in range(C)], 1), 0, None) + 0.05
-    names = ["RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL"][:C] + [f"CH{i}" for i in range(8, C)]
+    names = bench_channel_names(C)
     export_models(tmp, model=model, timing=timing, channels=names, fs=fs, window_length=L, stride=S, horizon=S,
                   design=design, mean=mean, std=std, decoupled=True,
                   activation_filter=True, mask=mask, provenance={"run": "bench: random init"}, overwrite=True,
@@ -70,17 +71,30 @@ def _make_bundle(tmp, C: int, fs: float, raw, quantize: str = "none"):
 
 
 def _raw(C: int, fs: float, seconds: float = 30.0):
+    """(n, C) raw sEMG for C channels: the synthetic default's 8 muscles, and beyond 8 (HD-EMG
+    counts) those 8 repeated with a different time shift per copy (as costly to process; the
+    channel count is what the hop's cost depends on)."""
     import numpy as np
 
+    base = None
     try:
         from gaitcast.data.synth import generate
 
         ds = generate(subjects=1, speeds=(3.0,), trials=1, duration_s=seconds, emg_fs=fs, seed=0,
-                      channels=("RF", "VL", "VM", "TA", "BF", "ST", "GM", "GL")[:C])
-        return np.ascontiguousarray(ds.recordings[0].emg, np.float32)
-    except Exception:  # any channel count: band-limited noise bursts are as costly to process
+                      channels=BENCH_MUSCLES[:min(C, len(BENCH_MUSCLES))])
+        base = np.ascontiguousarray(ds.recordings[0].emg, np.float32)
+    except Exception:  # e.g. an unusual rate: band-limited noise bursts are as costly to process
+        pass
+    if base is None:
         rng = np.random.default_rng(0)
         return (rng.standard_normal((int(seconds * fs), C)) * 1e-5).astype(np.float32)
+    cols = [np.roll(base[:, c % base.shape[1]], 997 * (c // base.shape[1])) for c in range(C)]
+    return np.ascontiguousarray(np.stack(cols, 1), np.float32)
+
+
+def bench_channel_names(C: int) -> list:
+    """The bundle's channel names for C generated channels (unique: copies beyond 8 are CH8, CH9, ...)."""
+    return list(BENCH_MUSCLES[:C]) + [f"CH{i}" for i in range(len(BENCH_MUSCLES), C)]
 
 
 def stream_read_gbps(nbytes: int, seconds: float = 0.4) -> float:
@@ -174,11 +188,16 @@ def run(args) -> int:
     from gaitcast.errors import ConfigError
     if args.hops < 1 or args.ref_hops < 1:
         raise ConfigError("--hops and --ref-hops must be >= 1")
+    if args.channels < 1:
+        raise ConfigError(f"--channels must be >= 1, got {args.channels}")
     kinds = list(dict.fromkeys((["int8"] if args.int8 else []) + list(args.quantize)))
     if kinds and args.bundle:
         raise ConfigError("--quantize needs the models (--run or the generated ones), not --bundle; "
                           "export a quantised bundle with gaitcast export --quantize and pass it as --bundle")
     pin_one_core()
+    from gaitcast.bench.machine import cpu_info, describe_machine, mlas_paths, ops_that_ran, runtime_isa
+
+    print(describe_machine(), flush=True)
     tmp = tempfile.TemporaryDirectory(prefix="gaitcast-bench-")
     model = timing = None
     rec = test_recs = None
@@ -277,6 +296,15 @@ def run(args) -> int:
                "onnxruntime_python_hop_p50_ms": ort50, "onnxruntime_python_hop_p99_ms": _pct(ort_ns, 99) / 1e6,
                "speedup_vs_onnxruntime_python": ort50 / hop50,
                "onnxruntime_version": ort.__version__}
+    info = cpu_info()
+    figures["machine"] = {**info, "mlas_kernels": mlas_paths(info), "gaitcast_runtime_isa": runtime_isa()}
+
+    def ran(b):  # the operators ONNX Runtime ran (after its fusions), per model file
+        m = json.loads((Path(b) / "manifest.json").read_text())["models"]
+        return {k: sorted(ops_that_ran(Path(b) / e["file"], e.get("prepack_weights", True)))
+                for k, e in m.items() if e is not None}
+
+    figures["operators_ran"] = {"none": ran(bundle)}
     c50 = _pct(cpu_ms, 50)
     print(f"\nonnxruntime from Python: hop p50 {ort50:.3f} ms, p99 {_pct(ort_ns, 99) / 1e6:.3f} ms "
           f"-> C++ runtime {ort50 / hop50:.2f}x faster at p50 (CPU time: {_pct(ort_cpu, 50) / 1e6:.3f} ms, "
@@ -317,6 +345,7 @@ def run(args) -> int:
                     "stages_p50_ms": {s_: _pct(q[f"{s_}_ns"] / 1e6, 50) for s_ in STAGES},
                     "angle_dev_vs_fp32_max_deg": float(dev.max()), "angle_dev_vs_fp32_mean_deg": float(dev.mean()),
                     "goals_met": {"p50 <= 1.0 ms": bool(q50 <= 1.0), "p99 <= 1.5 ms": bool(q99 <= 1.5)}}
+        figures["operators_ran"][k] = ran(qb)
         engines.append((f"C++ runtime, {k} (timing + model stages)", f"cpp_{k}", qw,
                         _pct(q["timing_ns"] / 1e6, 50) + _pct(q["model_ns"] / 1e6, 50)))
         print(f"{k} bundle (same models): hop p50 {q50:.3f} ms, p99 {q99:.3f} ms, max {qmax:.3f} ms -> "
@@ -344,8 +373,19 @@ def run(args) -> int:
         figures["weight_streaming"][key] = {"gbps": gbps, "fraction_of_ref": gbps / bw, "weights_bytes": nb,
                                             "time_ms": ms}
         print(f"  {label}: {nb / 1e6:.1f} MB in {ms:.3f} ms = {gbps:.1f} GB/s ({100 * gbps / bw:.0f} % of the reference)")
+    print("operators ONNX Runtime ran (its profiler, after graph fusions): " + "; ".join(
+        f"{'float32' if k == 'none' else k}: " + ", ".join(f"{m} {'+'.join(o)}" for m, o in v.items())
+        for k, v in figures["operators_ran"].items()))
     print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    goals = [("p50 <= 1.0 ms", hop50 <= 1.0), ("p99 <= 1.5 ms", hop99 <= 1.5)]
+    # The floor of a memory-bound hop: its weight bytes read at the reference rate.
+    floor = {"none": wbytes / (bw * 1e6), **{k: q["weights_bytes"] / (bw * 1e6) for k, q in quant.items()}}
+    figures["bandwidth_floor_ms"] = floor
+    goals = [("p50 <= 1.0 ms", hop50 <= 1.0), ("p99 <= 1.5 ms", hop99 <= 1.5),
+             (f"p50 <= 1.3x bandwidth floor ({floor['none']:.3f} ms)", hop50 <= 1.3 * floor["none"])]
+    for k, q in quant.items():
+        q["goals_met"][f"p50 <= 1.3x bandwidth floor ({floor[k]:.3f} ms)"] = bool(q["hop_p50_ms"] <= 1.3 * floor[k])
+        q["bandwidth_floor_ratio"] = q["hop_p50_ms"] / floor[k]
+    figures["bandwidth_floor_ratio"] = hop50 / floor["none"]
     if figures["speedup_vs_torch"] is not None:
         goals.append(("speedup vs torch >= 2.5x", figures["speedup_vs_torch"] >= 2.5))
     figures["goals_met"] = {g: bool(ok) for g, ok in goals}

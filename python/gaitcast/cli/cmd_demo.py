@@ -13,18 +13,24 @@ def register(sub) -> None:
     p.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     p.add_argument("--link", choices=("uart", "can"), default="uart",
                    help="UART at 921600 baud or CAN (slcan) at 1 Mbit/s, both emulated")
-    # w8 by default: the float32 hop is bound by reading 36.5 MB of weights (docs/bundle.md) and
-    # cannot meet the latency goals; w8 changes the angle by < 0.1 deg.
-    p.add_argument("--quantize", choices=("none", "int8", "w8"), default="w8",
-                   help="bundle weights (gaitcast export --quantize): w8 (default) = 8-bit block "
-                        "weights for the fully connected layers, about half the float32 compute for "
-                        "< 0.1 deg of angle; none = float32")
+    # auto by default: which precision is fastest depends on the CPU's int8 kernels (docs/bundle.md,
+    # "Choosing the precision"), so the demo measures it on this machine within 0.1 deg of float32.
+    p.add_argument("--quantize", choices=("auto", "none", "int8", "w8", "w8c"), default="auto",
+                   help="bundle weights (gaitcast export --quantize): auto (default) = the fastest of "
+                        "float32, w8 and int8 on this machine whose RMSE vs float32 is within --budget; "
+                        "none = float32; w8 / int8 = that scheme")
+    p.add_argument("--budget", type=float, default=None,
+                   help="--quantize auto: accuracy budget, deg RMSE vs float32 (default 0.1)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from gaitcast.online.demo import print_demo_summary, run_demo
 
-    s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize)
+    from gaitcast.errors import ConfigError
+
+    if args.budget is not None and args.quantize != "auto":
+        raise ConfigError("--budget only applies to --quantize auto")
+    s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize, budget_deg=args.budget)
     print_demo_summary(s, args.out)
     return 0

@@ -19,10 +19,20 @@ def register(sub) -> None:
     p.add_argument("--max-angle", type=float, help="joint limit, deg (default 120)")
     p.add_argument("--max-rate", type=float, help="rate limit, deg/s (default 800; 0 = off)")
     p.add_argument("--saturation", type=float, help="raw |value| at or above which a sample is saturated (default: off)")
-    p.add_argument("--quantize", choices=("none", "int8", "w8"), default=None,
+    p.add_argument("--quantize", choices=("none", "int8", "w8", "w8c", "auto"), default=None,
                    help="none (float32, default); w8: the large fully connected weights as 8-bit blocks "
-                        "(MatMulNBits), the rest float32; int8: dynamic int8 of every MatMul/Gemm. Its deviation "
-                        "from torch (and with --data its RMSE cost) is recorded in manifest.json")
+                        "(MatMulNBits), the rest float32; w8c: the same layers as int8 per channel (DynamicQuantizeMatMul, int8 GEMM kernels); "
+                        "int8: dynamic int8 of every MatMul/Gemm. Its deviation "
+                        "from torch (and with --data its RMSE cost) is recorded in manifest.json. auto: export "
+                        "each of --candidates, time them on this machine and keep the fastest whose RMSE vs "
+                        "float32 on --data is within --budget (the figures go in manifest.json precision_choice)")
+    p.add_argument("--budget", type=float, default=None,
+                   help="--quantize auto: accuracy budget, deg RMSE of the raw angle vs float32 (default 0.1)")
+    p.add_argument("--candidates", default=None,
+                   help="--quantize auto: comma-separated kinds to choose from (default none,w8,w8c,int8; "
+                        "float32 is always measured, as the accuracy reference)")
+    p.add_argument("--choose-hops", type=int, default=None,
+                   help="--quantize auto: hops timed per candidate (default 2000, in 5 interleaved rounds)")
     p.add_argument("--int8", action="store_true", help="same as --quantize int8 (kept for old scripts)")
     p.set_defaults(func=run)
 
@@ -65,8 +75,27 @@ def run(args) -> int:
         raw = rec.emg
     elif args.recording:
         raise ConfigError("--recording needs --data")
-    parity = export_run(args.run, args.out, safety=safety, quality=quality, overwrite=args.force, data_raw=raw,
-                        quantize=kind, accuracy_recording=rec if kind != "none" else None)
+    auto_opts = {k: v for k, v in (("--budget", args.budget), ("--candidates", args.candidates),
+                                   ("--choose-hops", args.choose_hops)) if v is not None}
+    if auto_opts and kind != "auto":
+        raise ConfigError(f"{', '.join(auto_opts)} only apply to --quantize auto")
+    if kind == "auto":
+        from gaitcast.bundle_choice import DEFAULT_BUDGET_DEG, DEFAULT_HOPS, format_choice
+
+        if rec is None:
+            raise ConfigError("--quantize auto measures each precision's accuracy cost on a recording: pass --data "
+                              "DATA (and optionally --recording SUBJECT/TRIAL)")
+        choice = {"budget_deg": DEFAULT_BUDGET_DEG if args.budget is None else args.budget,
+                  "candidates": args.candidates, "hops": args.choose_hops or DEFAULT_HOPS,
+                  "log": lambda m: print(m, flush=True)}
+        parity = export_run(args.run, args.out, safety=safety, quality=quality, overwrite=args.force, data_raw=raw,
+                            quantize="auto", accuracy_recording=rec, choice=choice)
+        pc = parity.pop("precision_choice")
+        print(format_choice(pc))
+        kind = pc["chosen"]
+    else:
+        parity = export_run(args.run, args.out, safety=safety, quality=quality, overwrite=args.force, data_raw=raw,
+                            quantize=kind, accuracy_recording=rec if kind != "none" else None)
     print(f"gaitcast export: wrote {args.out} (ONNX Runtime vs torch: "
           + ", ".join(f"{k} {v:.2e}" for k, v in parity.items() if not isinstance(v, dict)) + ")")
     if kind != "none":

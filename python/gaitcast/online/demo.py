@@ -77,7 +77,8 @@ def _offline(run, recs) -> dict:
     return accuracy(np.concatenate(p_all), np.concatenate(t_all))
 
 
-def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none") -> dict:
+def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none",
+             budget_deg: float | None = None) -> dict:
     import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
     from gaitcast.data import save_dataset
     from gaitcast.data import synth
@@ -128,8 +129,22 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
 
     pr.stage("export the proposed model as a bundle (ONNX + manifest)"
              + (f", weights quantised ({quantize})" if quantize != "none" else ""))
+    choice = None
+    if quantize == "auto":  # measured here: the fastest precision within the budget (docs/bundle.md)
+        from gaitcast.bundle_choice import DEFAULT_BUDGET_DEG
+
+        choice = {"budget_deg": DEFAULT_BUDGET_DEG if budget_deg is None else budget_deg,
+                  "hops": 1000 if quick else 2000, "log": pr.note}
     parity = export_run(out / "runs" / "proposed", out / "bundle", overwrite=True,
-                        data_raw=test[0].emg[: int(10 * test[0].emg_fs)], quantize=quantize)
+                        data_raw=test[0].emg[: int(10 * test[0].emg_fs)], quantize=quantize,
+                        accuracy_recording=list(calib) if quantize == "auto" else None, choice=choice)
+    if quantize == "auto":
+        from gaitcast.bundle_choice import format_choice
+
+        pc = parity.pop("precision_choice")
+        for line in format_choice(pc).splitlines():
+            pr.note(line.strip())
+        quantize = f"auto: {pc['chosen']}"
     pr.note(f"bundle {out / 'bundle'}; ONNX vs torch max deviation {json.dumps(parity, default=str)[:160]}")
 
     pr.stage(f"start the exoskeleton simulator ({link}, wire-time emulation) on a pseudo-terminal")
