@@ -74,7 +74,7 @@ def session(data: bytes, prepack: bool = True):
 def main() -> None:
     import onnxruntime as ort
 
-    from gaitcast.bench.machine import describe_machine
+    from gaitcast.bench._machine import describe_machine
     from gaitcast.bench.runtime import stream_read_gbps
     from gaitcast.quantize import weight_bytes_of
 

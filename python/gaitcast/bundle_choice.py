@@ -177,7 +177,7 @@ def measure_and_choose(bundles: dict, recs, budget_deg: float = DEFAULT_BUDGET_D
     """Time and score candidate bundles ({kind: folder}) and choose among `allowed` (default: all)
     (see `choose`); the float32 bundle is measured as the accuracy reference either way. The figures
     also name the machine, ONNX Runtime's version and the load, so a choice says where it holds."""
-    from gaitcast.bench.machine import cpu_info, mlas_paths
+    from gaitcast.bench._machine import cpu_info, mlas_paths
     from gaitcast.predict import recording_for_bundle
 
     check_budget(budget_deg)

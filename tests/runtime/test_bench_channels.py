@@ -33,7 +33,7 @@ def test_bench_runtime_rejects_zero_channels(capsys):
 
 
 def test_mlas_paths_follow_the_cpu_flags():
-    from gaitcast.bench.machine import mlas_paths
+    from gaitcast.bench._machine import mlas_paths
 
     x86 = {"arch": "x86_64"}
     assert mlas_paths({**x86, "flags": ["avx", "fma", "avx2"]})["qgemm_u8s8"].startswith("AVX2")

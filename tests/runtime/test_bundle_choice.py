@@ -47,7 +47,7 @@ def test_export_auto_records_the_choice_and_the_runtime_reads_it(run_and_data, t
     out = capsys.readouterr().out
     man = json.loads((b / "manifest.json").read_text())
     pc = man["precision_choice"]
-    assert set(pc["candidates"]) == {"none", "w8", "int8"} and pc["budget_rmse_deg"] == 0.1
+    assert set(pc["candidates"]) == {"none", "w8", "w8c", "int8"} and pc["budget_rmse_deg"] == 0.1
     for k, f in pc["candidates"].items():
         assert f["hops"] == 100 and f["hop_p50_ms"] > 0 and f["within_budget"] == (f["rmse_vs_fp32_deg"] <= 0.1)
     assert pc["candidates"]["none"]["rmse_vs_fp32_deg"] == 0.0
@@ -66,16 +66,17 @@ def test_export_auto_records_the_choice_and_the_runtime_reads_it(run_and_data, t
         Runtime(b)
 
 
-def test_export_auto_with_a_budget_nothing_meets_refuses(run_and_data, tmp_path):
+def test_export_auto_with_a_budget_nothing_meets_refuses(run_and_data, tmp_path, capsys):
     run, ds, _ = run_and_data
-    with pytest.raises(ConfigError, match="no candidate is within the accuracy budget of 0 deg"):
-        main(["export", "--run", str(run), "--out", str(tmp_path / "b"), "--data", str(ds), "--quantize", "auto",
-              "--budget", "0", "--candidates", "w8,int8", "--choose-hops", "50"])
+    assert main(["export", "--run", str(run), "--out", str(tmp_path / "b"), "--data", str(ds), "--quantize", "auto",
+                 "--budget", "0", "--candidates", "w8,int8", "--choose-hops", "50"]) == 2
+    err = capsys.readouterr().err
+    assert "no candidate is within the accuracy budget of 0 deg" in err and "w8 0." in err and "int8 0." in err
     assert not (tmp_path / "b").exists()
-    with pytest.raises(ConfigError, match="--quantize auto measures each precision's accuracy cost"):
-        main(["export", "--run", str(run), "--out", str(tmp_path / "b"), "--quantize", "auto"])
-    with pytest.raises(ConfigError, match="only apply to --quantize auto"):
-        main(["export", "--run", str(run), "--out", str(tmp_path / "b"), "--budget", "0.2"])
+    assert main(["export", "--run", str(run), "--out", str(tmp_path / "b"), "--quantize", "auto"]) == 2
+    assert "--quantize auto measures each precision's accuracy cost" in capsys.readouterr().err
+    assert main(["export", "--run", str(run), "--out", str(tmp_path / "b"), "--budget", "0.2"]) == 2
+    assert "only apply to --quantize auto" in capsys.readouterr().err
 
 
 def test_bundle_choose_on_the_target_from_exported_candidates(run_and_data, tmp_path, capsys):
@@ -93,5 +94,5 @@ def test_bundle_choose_on_the_target_from_exported_candidates(run_and_data, tmp_
     assert man["precision_choice"]["budget_rmse_deg"] == 1e9
     assert Runtime(out).precision == man["precision_choice"]["chosen"]
     capsys.readouterr()
-    with pytest.raises(ConfigError, match="float32 bundle is the accuracy reference"):
-        main(["bundle", "choose", cands[1], cands[2], "--data", str(ds), "--out", str(tmp_path / "x")])
+    assert main(["bundle", "choose", cands[1], cands[2], "--data", str(ds), "--out", str(tmp_path / "x")]) == 2
+    assert "float32 bundle is the accuracy reference" in capsys.readouterr().err
