@@ -25,7 +25,7 @@ def build(form: str, K: int, N: int, heads: int = 3, seed: int = 0) -> bytes:
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
-    from gaitcast.quantize import _blockwise_q4, _blockwise_q8, per_channel_s8
+    from gaitcast.bundle.quantize import _blockwise_q4, _blockwise_q8, per_channel_s8
 
     rng = np.random.default_rng(seed)
     nodes, inits, outs = [], [], []
@@ -34,9 +34,9 @@ def build(form: str, K: int, N: int, heads: int = 3, seed: int = 0) -> bytes:
         b = (rng.standard_normal(N) * 0.1).astype(np.float32)
         o = f"y{h}"
         outs.append(helper.make_tensor_value_info(o, TensorProto.FLOAT, [1, N]))
-        if form == "float32":
-            inits += [numpy_helper.from_array(w, f"w{h}"), numpy_helper.from_array(b, f"b{h}")]
-            nodes.append(helper.make_node("Gemm", ["x", f"w{h}", f"b{h}"], [o]))
+        if form == "float32":  # as torch exports a Linear: (N, K) weight, transB
+            inits += [numpy_helper.from_array(np.ascontiguousarray(w.T), f"w{h}"), numpy_helper.from_array(b, f"b{h}")]
+            nodes.append(helper.make_node("Gemm", ["x", f"w{h}", f"b{h}"], [o], transB=1))
         elif form.startswith("nbits"):  # nbits<bits>_b<block>_a<level>
             bits, block, level = (int(p[1:]) if i else int(p[5:]) for i, p in enumerate(form.split("_")))
             q, s = (_blockwise_q8 if bits == 8 else _blockwise_q4)(w.T.astype(np.float64), block)
@@ -45,8 +45,8 @@ def build(form: str, K: int, N: int, heads: int = 3, seed: int = 0) -> bytes:
             nodes.append(helper.make_node("MatMulNBits", ["x", f"q{h}", f"s{h}", "", "", f"b{h}"], [o],
                                           domain="com.microsoft", K=K, N=N, bits=bits, block_size=block,
                                           accuracy_level=level))
-        elif form == "dqmm":  # DynamicQuantizeMatMul: per-channel s8 weights, u8 activations per tensor
-            q, s = per_channel_s8(w)
+        elif form.startswith("dqmm"):  # DynamicQuantizeMatMul: per-channel s8 weights (dqmm7: |q| <= 63)
+            q, s = per_channel_s8(w, 63 if form == "dqmm7" else 127)
             inits += [numpy_helper.from_array(q, f"q{h}"), numpy_helper.from_array(s, f"s{h}"),
                       numpy_helper.from_array(np.zeros(N, np.int8), f"z{h}"), numpy_helper.from_array(b, f"b{h}")]
             nodes.append(helper.make_node("DynamicQuantizeMatMul", ["x", f"q{h}", f"s{h}", f"z{h}", f"b{h}"], [o],
@@ -74,16 +74,16 @@ def session(data: bytes, prepack: bool = True):
 def main() -> None:
     import onnxruntime as ort
 
-    from gaitcast.bench._machine import describe_machine
-    from gaitcast.bench.runtime import stream_read_gbps
-    from gaitcast.quantize import weight_bytes_of
+    from gaitcast.bundle.machine import describe_machine
+    from gaitcast.apps.bench.runtime import stream_read_gbps
+    from gaitcast.bundle.quantize import weight_bytes_of
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--channels", type=int, default=8)
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--runs", type=int, default=200)
     ap.add_argument("--forms", default="float32,nbits8_b32_a4,nbits8_b64_a4,nbits8_b128_a4,nbits8_b256_a4,"
-                                       "nbits8_b128_a0,nbits4_b32_a4,nbits4_b128_a4,dqmm")
+                                       "nbits8_b128_a0,nbits4_b32_a4,nbits4_b128_a4,dqmm,dqmm7")
     a = ap.parse_args()
     try:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -99,7 +99,7 @@ def main() -> None:
     ref = None
     for f in forms:
         data = build(f, K, N)
-        sess[f] = session(data, prepack=(f != "float32"))
+        sess[f] = session(data)  # prepacking on: off makes the float32 Gemm transpose its weight each run here
         nbytes[f] = weight_bytes_of(data)
         y = sess[f].run(None, {"x": x})
         ref = y if f == "float32" else ref

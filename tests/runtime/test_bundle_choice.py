@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from gaitcast.bundle_choice import choose
+from gaitcast.bundle.choice import choose
 from gaitcast.errors import ConfigError
 
 

@@ -2,6 +2,11 @@
 machine that will run the bundle, from candidate bundles exported elsewhere (no torch needed)."""
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+from gaitcast.errors import ConfigError
+
 
 def register(sub) -> None:
     p = sub.add_parser("bundle", help="work with exported bundles (choose a precision on this machine)")
@@ -23,16 +28,11 @@ def register(sub) -> None:
 
 
 def run_choose(args) -> int:
-    import json
-    from pathlib import Path
-
-    import gaitcast  # noqa: F401  (telemetry off before onnxruntime loads)
-    from gaitcast.bundle_choice import (DEFAULT_BUDGET_DEG, DEFAULT_HOPS, bundle_kind, format_choice,
-                                        measure_and_choose, write_chosen)
-    from gaitcast.cli.cmd_predict import _pick
-    from gaitcast.data.loaders import load_dataset
-    from gaitcast.errors import ConfigError
-    from gaitcast.export import read_manifest
+    from gaitcast.bundle.choice import (  # deferred: the runtime's modules, not loaded to build the parser
+        DEFAULT_BUDGET_DEG, DEFAULT_HOPS, bundle_kind, format_choice, measure_and_choose, write_chosen)
+    from gaitcast.bundle.manifest import read_manifest  # deferred: as above
+    from gaitcast.cli.cmd_predict import _pick  # deferred: as above
+    from gaitcast.data.loaders import load_dataset  # deferred: as above
 
     folders = {}
     for c in args.candidates:

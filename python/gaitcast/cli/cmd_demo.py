@@ -25,7 +25,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.online.demo import print_demo_summary, run_demo
+    from gaitcast.apps.demo import print_demo_summary, run_demo
 
     from gaitcast.errors import ConfigError
 

@@ -21,8 +21,9 @@ def register(sub) -> None:
     p.add_argument("--saturation", type=float, help="raw |value| at or above which a sample is saturated (default: off)")
     p.add_argument("--quantize", choices=("none", "int8", "w8", "w8c", "auto"), default=None,
                    help="none (float32, default); w8: the large fully connected weights as 8-bit blocks "
-                        "(MatMulNBits), the rest float32; w8c: the same layers as int8 per channel (DynamicQuantizeMatMul, int8 GEMM kernels); "
-                        "int8: dynamic int8 of every MatMul/Gemm. Its deviation "
+                        "(MatMulNBits), the rest float32; w8c: the same layers int8 per output channel "
+                        "(DynamicQuantizeMatMul: ONNX Runtime's int8 GEMM kernels); int8: dynamic int8 of every "
+                        "MatMul/Gemm. Its deviation "
                         "from torch (and with --data its RMSE cost) is recorded in manifest.json. auto: export "
                         "each of --candidates, time them on this machine and keep the fastest whose RMSE vs "
                         "float32 on --data is within --budget (the figures go in manifest.json precision_choice)")
@@ -38,13 +39,13 @@ def register(sub) -> None:
 
 
 def _recording(ds, key, target):
-    from gaitcast.cli.cmd_predict import _pick
+    from gaitcast.data.loaders import pick_recording
 
     if key is None and target is not None:
         for r in ds.recordings:
             if r.subject == target:
                 return r
-    return _pick(ds, key)
+    return pick_recording(ds, key)
 
 
 def run(args) -> int:
@@ -52,7 +53,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from gaitcast.errors import ConfigError
-    from gaitcast.export import export_run
+    from gaitcast.training.export import export_run
 
     kind = args.quantize or "none"
     if args.int8:
@@ -80,7 +81,7 @@ def run(args) -> int:
     if auto_opts and kind != "auto":
         raise ConfigError(f"{', '.join(auto_opts)} only apply to --quantize auto")
     if kind == "auto":
-        from gaitcast.bundle_choice import DEFAULT_BUDGET_DEG, DEFAULT_HOPS, format_choice
+        from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG, DEFAULT_HOPS, format_choice
 
         if rec is None:
             raise ConfigError("--quantize auto measures each precision's accuracy cost on a recording: pass --data "

@@ -23,7 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from gaitcast.bundle.machine import cpu_info, mlas_paths
 from gaitcast.errors import ConfigError
+from gaitcast.predict import recording_for_bundle, runtime_predict
+from gaitcast.runtime import Runtime
 
 DEFAULT_BUDGET_DEG = 0.1
 CANDIDATES = ("none", "w8", "w8c", "int8")
@@ -71,8 +74,6 @@ def choose(candidates: dict, budget_deg: float = DEFAULT_BUDGET_DEG) -> dict:
 def time_hops(bundles: dict, raw: np.ndarray, hops: int = DEFAULT_HOPS, rounds: int = ROUNDS) -> dict:
     """{kind: {hop_p50_ms, hop_p99_ms, hop_cpu_p50_ms, hop_cpu_p99_ms, hops}}: the C++ runtime of each
     bundle fed one stride per call (as the loop does) on one core, `rounds` interleaved rounds."""
-    from gaitcast.runtime import Runtime
-
     if hops < rounds:
         raise ConfigError(f"timing needs at least {rounds} hops per candidate, got {hops}")
     old = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
@@ -118,8 +119,6 @@ def accuracy_vs_fp32(bundles: dict, recs) -> dict:
     """{kind: {rmse_vs_fp32_deg, max_abs_vs_fp32_deg, predictions, [delta_rmse_vs_truth_deg]}}: each
     bundle's raw angle (C++ runtime) against the float32 bundle's over the recordings' windows, and,
     where a recording has the true angle, the change of RMSE against it."""
-    from gaitcast.predict import recording_for_bundle, runtime_predict
-
     if "none" not in bundles:
         raise ConfigError("the accuracy cost is measured against the float32 bundle: include it among the candidates")
     man = json.loads((Path(bundles["none"]) / "manifest.json").read_text())
@@ -177,9 +176,6 @@ def measure_and_choose(bundles: dict, recs, budget_deg: float = DEFAULT_BUDGET_D
     """Time and score candidate bundles ({kind: folder}) and choose among `allowed` (default: all)
     (see `choose`); the float32 bundle is measured as the accuracy reference either way. The figures
     also name the machine, ONNX Runtime's version and the load, so a choice says where it holds."""
-    from gaitcast.bench._machine import cpu_info, mlas_paths
-    from gaitcast.predict import recording_for_bundle
-
     check_budget(budget_deg)
     unknown = [k for k in bundles if k not in CANDIDATES]
     if unknown:
@@ -201,7 +197,7 @@ def measure_and_choose(bundles: dict, recs, budget_deg: float = DEFAULT_BUDGET_D
     log(f"precision choice: timing {hops} hops of each through the C++ runtime (load average {load0:.2f})")
     t0 = time.time()
     lat = time_hops(bundles, raw, hops)
-    import onnxruntime as ort
+    import onnxruntime as ort  # deferred: onnxruntime, loaded after gaitcast has turned its telemetry off
 
     info = cpu_info()
     figs = {k: {**lat[k], **acc[k]} for k in bundles}

@@ -132,8 +132,8 @@ def quantize_w8c(onnx_bytes: bytes, weight_max: int = W8C_WEIGHT_MAX) -> bytes:
     """Every Gemm/MatMul with a large constant weight as com.microsoft.DynamicQuantizeMatMul: int8
     weights symmetric per output channel (|q| <= weight_max), the activation row quantised to uint8
     per tensor at run time, MLAS's int8 GEMM (the kernels int8 bundles use); the rest float32."""
-    import onnx
-    from onnx import helper, numpy_helper
+    import onnx  # deferred: onnx, needed only to export
+    from onnx import helper, numpy_helper  # deferred: onnx
 
     m = onnx.load_from_string(onnx_bytes)
     g = m.graph

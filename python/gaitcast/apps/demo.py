@@ -82,10 +82,10 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
     import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime loads)
     from gaitcast.data import save_dataset
     from gaitcast.data import synth
-    from gaitcast.export import export_run
+    from gaitcast.training.export import export_run
     from gaitcast.online.report import json_clean, write_report
     from gaitcast.online.session import OnlineSession
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
     from gaitcast.online.sinks import TargetSink
     from gaitcast.online.sources import ReplaySource
     from gaitcast.runtime import Runtime
@@ -131,7 +131,7 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
              + (f", weights quantised ({quantize})" if quantize != "none" else ""))
     choice = None
     if quantize == "auto":  # measured here: the fastest precision within the budget (docs/bundle.md)
-        from gaitcast.bundle_choice import DEFAULT_BUDGET_DEG
+        from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG
 
         choice = {"budget_deg": DEFAULT_BUDGET_DEG if budget_deg is None else budget_deg,
                   "hops": 1000 if quick else 2000, "log": pr.note}
@@ -139,7 +139,7 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
                         data_raw=test[0].emg[: int(10 * test[0].emg_fs)], quantize=quantize,
                         accuracy_recording=list(calib) if quantize == "auto" else None, choice=choice)
     if quantize == "auto":
-        from gaitcast.bundle_choice import format_choice
+        from gaitcast.bundle.choice import format_choice
 
         pc = parity.pop("precision_choice")
         for line in format_choice(pc).splitlines():

@@ -15,6 +15,8 @@ import platform
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 # Flags that change which kernels MLAS runs (x86-64: /proc/cpuinfo names; aarch64: Features names).
 X86_FLAGS = ("sse4_1", "avx", "fma", "avx2", "f16c", "avx_vnni", "avx512f", "avx512bw", "avx512vl",
              "avx512_vnni", "avx512_bf16", "amx_tile", "amx_int8")
@@ -64,7 +66,7 @@ def runtime_isa() -> str:
     """The instruction set gaitcast's own C++ runtime code (filter, window, masking, safety) was
     compiled for (from the compiler's predefined macros in gaitcast._core)."""
     try:
-        from gaitcast import _core
+        from gaitcast import _core  # deferred: the compiled extension (absent in a source-only checkout)
 
         return _core.runtime.isa()
     except (ImportError, AttributeError):
@@ -75,8 +77,7 @@ def ops_that_ran(onnx_path, prepack: bool = True, runs: int = 3) -> dict:
     """{op type: total microseconds over `runs` runs} from ONNX Runtime's profiler for the model,
     after its graph optimisations (so fused ops such as FusedGemm or DynamicQuantizeMatMul show
     as what actually ran), one thread."""
-    import numpy as np
-    import onnxruntime as ort
+    import onnxruntime as ort  # deferred: onnxruntime, loaded after gaitcast has turned its telemetry off
 
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
