@@ -49,6 +49,9 @@ def test_quick_demo_writes_report_summary_bundle_and_logs(tmp_path):
     assert f"targets sent {s['targets_sent']}, telemetry received {s['telemetry_received']}" in r.stdout
     _figures_exist(out / "report.md")
     assert (out / "bundle" / "manifest.json").is_file() and (out / "session" / "session.csv").is_file()
+    # the bundle's precision was measured here (--quantize auto, the default) and recorded
+    pc = json.loads((out / "bundle" / "manifest.json").read_text())["precision_choice"]
+    assert s["quantize"] == f"auto: {pc['chosen']}" and pc["candidates"][pc["chosen"]]["within_budget"]
 
     again = tmp_path / "redrawn"
     r2 = _cli("report", str(out / "session"), "--out", str(again), timeout=300)

@@ -2,6 +2,7 @@
 --quantize auto` / `gaitcast bundle choose` end to end (manifest record, the runtime reading it)."""
 import json
 
+import numpy as np
 import pytest
 
 from gaitcast.bundle.choice import choose
@@ -96,3 +97,35 @@ def test_bundle_choose_on_the_target_from_exported_candidates(run_and_data, tmp_
     capsys.readouterr()
     assert main(["bundle", "choose", cands[1], cands[2], "--data", str(ds), "--out", str(tmp_path / "x")]) == 2
     assert "float32 bundle is the accuracy reference" in capsys.readouterr().err
+
+
+def test_w8c_bundle_cpp_matches_onnxruntime_and_stays_within_the_budget_of_float32(run_and_data, tmp_path, capsys):
+    """w8c (heads as DynamicQuantizeMatMul, int8 per output channel) against the float32 bundle: the
+    C++ runtime and onnxruntime from Python agree on it, and its raw angle's RMSE vs float32 is
+    inside the default budget (0.1 deg) over the test recording."""
+    import onnx
+
+    from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG
+    from gaitcast.data.loaders import load_dataset
+    from gaitcast.predict import offline_predict, onnx_functions, runtime_predict
+
+    run, ds, _ = run_and_data
+    b32, b = tmp_path / "f32", tmp_path / "w8c"
+    assert main(["export", "--run", str(run), "--out", str(b32)]) == 0
+    assert main(["export", "--run", str(run), "--out", str(b), "--data", str(ds), "--quantize", "w8c"]) == 0
+    capsys.readouterr()
+    man = json.loads((b / "manifest.json").read_text())
+    assert man["quantization"]["kind"] == "w8c" and "DynamicQuantizeMatMul" in man["quantization"]["scheme"]
+    for name in ("model.onnx", "timing.onnx"):
+        ops = [n.op_type for n in onnx.load(str(b / name)).graph.node]
+        assert "DynamicQuantizeMatMul" in ops and "MatMulNBits" not in ops, name
+        assert "MatMul" in ops  # the encoders stay float32
+    raw = load_dataset(ds).recordings[0].emg
+    cpp = runtime_predict(b, raw, block_sizes="random")
+    py = offline_predict(man, raw, *onnx_functions(b))
+    np.testing.assert_array_equal(cpp["sample_index"], py["sample_index"])
+    assert np.max(np.abs(cpp["raw_angle_deg"] - py["raw_angle_deg"])) <= 1e-3
+    f32 = runtime_predict(b32, raw)["raw_angle_deg"]
+    dev = runtime_predict(b, raw)["raw_angle_deg"] - f32
+    assert np.sqrt(np.mean(dev ** 2)) <= DEFAULT_BUDGET_DEG
+    assert man["quantization"]["accuracy"]["angle_dev_vs_fp32_max_deg"] <= np.abs(dev).max() + 1e-6

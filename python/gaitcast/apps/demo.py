@@ -128,18 +128,19 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
         pr.note(f"{name:9s} RMSE {a['rmse']:.2f} deg  NRMSE {a['nrmse']:.3f}  R2 {a['r2']:.3f}")
 
     pr.stage("export the proposed model as a bundle (ONNX + manifest)"
-             + (f", weights quantised ({quantize})" if quantize != "none" else ""))
+             + (", precision measured here (--quantize auto)" if quantize == "auto" else
+                f", weights quantised ({quantize})" if quantize != "none" else ""))
     choice = None
     if quantize == "auto":  # measured here: the fastest precision within the budget (docs/bundle.md)
-        from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG
+        from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG  # deferred: as the imports above
 
         choice = {"budget_deg": DEFAULT_BUDGET_DEG if budget_deg is None else budget_deg,
-                  "hops": 1000 if quick else 2000, "log": pr.note}
+                  "hops": 600 if quick else 2000, "log": pr.note}
     parity = export_run(out / "runs" / "proposed", out / "bundle", overwrite=True,
                         data_raw=test[0].emg[: int(10 * test[0].emg_fs)], quantize=quantize,
                         accuracy_recording=list(calib) if quantize == "auto" else None, choice=choice)
     if quantize == "auto":
-        from gaitcast.bundle.choice import format_choice
+        from gaitcast.bundle.choice import format_choice  # deferred: as the imports above
 
         pc = parity.pop("precision_choice")
         for line in format_choice(pc).splitlines():
