@@ -10,7 +10,11 @@ from gaitcast.errors import ConfigError
 
 
 def fig(p50, cost, p99=None):
-    return {"hop_p50_ms": p50, "hop_p99_ms": p99 if p99 is not None else 2 * p50, "rmse_vs_fp32_deg": cost}
+    """A candidate's figures: CPU-time p50/p99 (what the choice ranks by); wall-clock ones made
+    to disagree, so a rule that ranked by them would fail."""
+    p99 = p99 if p99 is not None else 2 * p50
+    return {"hop_cpu_p50_ms": p50, "hop_cpu_p99_ms": p99, "hop_p50_ms": 10 - p50, "hop_p99_ms": 20 - p99,
+            "rmse_vs_fp32_deg": cost}
 
 
 def test_choose_keeps_the_fastest_within_the_budget():
@@ -53,7 +57,7 @@ def test_export_auto_records_the_choice_and_the_runtime_reads_it(run_and_data, t
         assert f["hops"] == 100 and f["hop_p50_ms"] > 0 and f["within_budget"] == (f["rmse_vs_fp32_deg"] <= 0.1)
     assert pc["candidates"]["none"]["rmse_vs_fp32_deg"] == 0.0
     # the choice is the rule applied to the recorded figures, and the models are the chosen ones
-    assert pc["chosen"] == choose({k: {x: f[x] for x in ("hop_p50_ms", "hop_p99_ms", "rmse_vs_fp32_deg")}
+    assert pc["chosen"] == choose({k: {x: f[x] for x in ("hop_cpu_p50_ms", "hop_cpu_p99_ms", "rmse_vs_fp32_deg")}
                                    for k, f in pc["candidates"].items()}, 0.1)["chosen"]
     assert (man["quantization"] or {"kind": "none"})["kind"] == pc["chosen"]
     assert pc["machine"]["model"] and "qnbit_gemm" in pc["machine"]["mlas_kernels"] and "chosen:" in out

@@ -6,7 +6,7 @@ instruction set: AVX-512 VNNI, AVX-VNNI, AVX2, NEON dot product), so it is measu
 every candidate bundle (float32 and its quantised forms, exported from the same run) is timed through
 the C++ runtime on this machine, one stride per call on one core, in interleaved rounds so all see
 the same load; its accuracy cost is the RMSE of its raw angle against the float32 bundle's over a
-recording's windows. The fastest (hop p50, then p99) whose cost is within the budget is kept, and the
+recording's windows. The fastest (the hop's CPU time p50, then p99) whose cost is within the budget is kept, and the
 choice with every candidate's figures and the machine goes into manifest.json `precision_choice`.
 
 No torch here: candidates are bundle folders, so the choice can be made on the target machine from
@@ -49,9 +49,12 @@ def check_budget(budget: float) -> float:
 def choose(candidates: dict, budget_deg: float = DEFAULT_BUDGET_DEG) -> dict:
     """The fastest candidate within the budget.
 
-    candidates: {kind: {"hop_p50_ms", "hop_p99_ms", "rmse_vs_fp32_deg", ...}}. Returns
-    {"chosen", "reason", "budget_rmse_deg", "candidates"} with each candidate's `within_budget`
-    added; raises ConfigError naming every candidate's cost when none is within the budget."""
+    candidates: {kind: {"hop_cpu_p50_ms", "hop_cpu_p99_ms", "rmse_vs_fp32_deg", ...}}. Speed is the
+    hop's thread CPU time (p50, then p99): on a dedicated core it equals the wall time, and on a
+    shared one it is the figure other processes' preemption does not scramble (the wall-clock
+    figures are recorded beside it). Returns {"chosen", "reason", "budget_rmse_deg", "ranked_by",
+    "candidates"} with each candidate's `within_budget` added; raises ConfigError naming every
+    candidate's cost when none is within the budget."""
     budget = check_budget(budget_deg)
     if not candidates:
         raise ConfigError("no candidate bundles to choose from")
@@ -61,14 +64,16 @@ def choose(candidates: dict, budget_deg: float = DEFAULT_BUDGET_DEG) -> dict:
         costs = ", ".join(f"{k} {v['rmse_vs_fp32_deg']:.3f} deg" for k, v in figs.items())
         raise ConfigError(f"no candidate is within the accuracy budget of {budget:g} deg RMSE vs float32 ({costs}); "
                           "raise the budget (--budget) or include float32 (--candidates none,...)")
-    best = min(ok, key=lambda k: (figs[k]["hop_p50_ms"], figs[k]["hop_p99_ms"]))
-    faster_out = [k for k in figs if k not in ok and figs[k]["hop_p50_ms"] < figs[best]["hop_p50_ms"]]
-    reason = (f"{best}: fastest hop p50 ({figs[best]['hop_p50_ms']:.3f} ms) of those within {budget:g} deg "
+    speed = {k: (f["hop_cpu_p50_ms"], f["hop_cpu_p99_ms"]) for k, f in figs.items()}
+    best = min(ok, key=lambda k: speed[k])
+    faster_out = [k for k in figs if k not in ok and speed[k] < speed[best]]
+    reason = (f"{best}: fastest hop (CPU time p50 {speed[best][0]:.3f} ms) of those within {budget:g} deg "
               f"({', '.join(ok)})")
     if faster_out:
         reason += "; faster but over the budget: " + ", ".join(
-            f"{k} ({figs[k]['hop_p50_ms']:.3f} ms, {figs[k]['rmse_vs_fp32_deg']:.3f} deg)" for k in faster_out)
-    return {"chosen": best, "reason": reason, "budget_rmse_deg": budget, "candidates": figs}
+            f"{k} ({speed[k][0]:.3f} ms, {figs[k]['rmse_vs_fp32_deg']:.3f} deg)" for k in faster_out)
+    return {"chosen": best, "reason": reason, "budget_rmse_deg": budget,
+            "ranked_by": "hop thread CPU time p50, then p99 (C++ runtime)", "candidates": figs}
 
 
 def time_hops(bundles: dict, raw: np.ndarray, hops: int = DEFAULT_HOPS, rounds: int = ROUNDS) -> dict:
@@ -286,11 +291,13 @@ def format_choice(choice: dict) -> str:
     lines = [f"precision choice on {choice['machine']['model']} ({' '.join(choice['machine']['flags'])}), "
              f"ONNX Runtime {choice['onnxruntime_version']}, load average "
              + " -> ".join(f"{x:.2f}" for x in choice["load_average_start_end"]) + ":",
-             f"  {'bundle':<8}{'hop p50':>9}{'p99':>8}{'CPU p50':>9}{'RMSE vs f32':>13}{'max':>8}  within "
-             f"{choice['budget_rmse_deg']:g} deg"]
+             f"  {'bundle':<8}{'CPU p50':>9}{'CPU p99':>9}{'wall p50':>10}{'wall p99':>10}{'RMSE vs f32':>13}"
+             f"{'max':>8}  within {choice['budget_rmse_deg']:g} deg"]
     for k, f in choice["candidates"].items():
-        lines.append(f"  {('float32' if k == 'none' else k):<8}{f['hop_p50_ms']:>7.3f}ms{f['hop_p99_ms']:>8.3f}"
-                     f"{f['hop_cpu_p50_ms']:>9.3f}{f['rmse_vs_fp32_deg']:>13.4f}{f['max_abs_vs_fp32_deg']:>8.3f}  "
+        lines.append(f"  {('float32' if k == 'none' else k):<8}{f['hop_cpu_p50_ms']:>9.3f}{f['hop_cpu_p99_ms']:>9.3f}"
+                     f"{f['hop_p50_ms']:>10.3f}{f['hop_p99_ms']:>10.3f}{f['rmse_vs_fp32_deg']:>13.4f}"
+                     f"{f['max_abs_vs_fp32_deg']:>8.3f}  "
                      + ("reference only" if f.get("not_a_candidate") else "yes" if f["within_budget"] else "no"))
+    lines.append(f"  (ms per hop; CPU = the hop's thread CPU time, what the choice ranks by)")
     lines.append(f"  chosen: {choice['reason']}")
     return "\n".join(lines)

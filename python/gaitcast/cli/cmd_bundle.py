@@ -31,7 +31,7 @@ def run_choose(args) -> int:
     from gaitcast.bundle.choice import (  # deferred: the runtime's modules, not loaded to build the parser
         DEFAULT_BUDGET_DEG, DEFAULT_HOPS, bundle_kind, format_choice, measure_and_choose, write_chosen)
     from gaitcast.bundle.manifest import read_manifest  # deferred: as above
-    from gaitcast.cli.cmd_predict import _pick  # deferred: as above
+    from gaitcast.data.loaders import pick_recording  # deferred: as above
     from gaitcast.data.loaders import load_dataset  # deferred: as above
 
     folders = {}
@@ -46,7 +46,7 @@ def run_choose(args) -> int:
         if not recs:
             raise ConfigError(f"no recording of subject {args.recording!r} in {args.data}")
     else:
-        recs = [_pick(ds, args.recording)]
+        recs = [pick_recording(ds, args.recording)]
     choice = measure_and_choose(folders, recs, DEFAULT_BUDGET_DEG if args.budget is None else args.budget,
                                 args.hops or DEFAULT_HOPS, log=lambda m: print(m, flush=True))
     write_chosen(folders, choice, args.out, overwrite=args.force)
