@@ -139,6 +139,32 @@ TEST(Bundle, RefusesMissingAlteredTruncatedAndOtherSchema) {
   EXPECT_TRUE(contains(load_error("/nonexistent/bundle"), "manifest.json is missing"));
 }
 
+TEST(Bundle, ReadsThePrecisionAndRefusesAChoiceThatDisagreesWithTheModels) {
+  EXPECT_EQ(load_bundle(kData + "/decoupled").precision, "none");  // quantization: null = float32
+  EXPECT_FALSE(load_bundle(kData + "/decoupled").precision_measured);
+  auto with_choice = [](const TempBundle& t, const std::string& chosen) {
+    std::ifstream in(t.dir / "manifest.json");
+    std::string s((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    in.close();
+    const auto pos = s.rfind('}');
+    s.insert(pos, ", \"precision_choice\": {\"chosen\": \"" + chosen + "\"}");
+    std::ofstream(t.dir / "manifest.json") << s;
+  };
+  {
+    TempBundle t("decoupled");
+    with_choice(t, "none");
+    Bundle b = load_bundle(t.str());
+    EXPECT_EQ(b.precision, "none");
+    EXPECT_TRUE(b.precision_measured);
+  }
+  {
+    TempBundle t("decoupled");
+    with_choice(t, "w8c");
+    const auto e = load_error(t.str());
+    EXPECT_TRUE(contains(e, "precision_choice.chosen") && contains(e, "'w8c'") && contains(e, "'none'")) << e;
+  }
+}
+
 TEST(Bundle, RefusesAModelThatDoesNotFitTheManifest) {
   if (!have_ort()) GTEST_SKIP() << "GAITCAST_ORT_LIBRARY not set: no ONNX Runtime library found at configure time";
   // The direct bundle's model has an 'angle' output; a manifest that calls it decoupled is refused
