@@ -234,6 +234,10 @@ def run(args) -> int:
         for k in kinds:
             _make_bundle(Path(tmp.name) / k, args.channels, args.fs, raw, quantize=k)
     man = json.loads((bundle / "manifest.json").read_text())
+    pc = man.get("precision_choice")
+    if pc:  # a bundle chosen by measurement says where: compare that machine with this one
+        print(f"bundle precision {pc['chosen']}, chosen by measurement on {pc['machine']['model']} "
+              f"({' '.join(pc['machine']['flags'])}) at {pc.get('measured_at', '?')}: {pc['reason']}")
     C, L, S = len(man["channels"]), man["window"]["length"], man["window"]["stride"]
     if rec is not None:
         from gaitcast.predict import recording_for_bundle
@@ -304,7 +308,10 @@ def run(args) -> int:
         return {k: sorted(ops_that_ran(Path(b) / e["file"], e.get("prepack_weights", True)))
                 for k, e in m.items() if e is not None}
 
-    figures["operators_ran"] = {"none": ran(bundle)}
+    main_kind = "none" if man.get("quantization") is None else man["quantization"]["kind"]  # --bundle: any
+    main_label = "float32" if main_kind == "none" else main_kind
+    figures["bundle_precision"] = main_kind
+    figures["operators_ran"] = {main_kind: ran(bundle)}
     c50 = _pct(cpu_ms, 50)
     print(f"\nonnxruntime from Python: hop p50 {ort50:.3f} ms, p99 {_pct(ort_ns, 99) / 1e6:.3f} ms "
           f"-> C++ runtime {ort50 / hop50:.2f}x faster at p50 (CPU time: {_pct(ort_cpu, 50) / 1e6:.3f} ms, "
@@ -324,8 +331,8 @@ def run(args) -> int:
     figures.update(memory_bandwidth_ref_gbps=bw, memory_bandwidth_ref_before_after_gbps=[bw_before, bw_after],
                    weights_bytes=wbytes)
     models50 = _pct(cpp["timing"], 50) + _pct(cpp["model"], 50)
-    engines = [("C++ runtime, float32 (timing + model stages)", "cpp", wbytes, models50)]
-    engines.append(("onnxruntime from Python, float32 (whole hop)", "onnxruntime_python", wbytes, ort50))
+    engines = [(f"C++ runtime, {main_label} (timing + model stages)", "cpp", wbytes, models50)]
+    engines.append((f"onnxruntime from Python, {main_label} (whole hop)", "onnxruntime_python", wbytes, ort50))
     if torch_ns is not None:
         engines.append(("PyTorch eager, float32 (whole hop)", "torch", wbytes, figures["torch_hop_p50_ms"]))
     quant = {}
@@ -378,18 +385,18 @@ def run(args) -> int:
         for k, v in figures["operators_ran"].items()))
     print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     # The floor of a memory-bound hop: its weight bytes read at the reference rate.
-    floor = {"none": wbytes / (bw * 1e6), **{k: q["weights_bytes"] / (bw * 1e6) for k, q in quant.items()}}
+    floor = {main_kind: wbytes / (bw * 1e6), **{k: q["weights_bytes"] / (bw * 1e6) for k, q in quant.items()}}
     figures["bandwidth_floor_ms"] = floor
     goals = [("p50 <= 1.0 ms", hop50 <= 1.0), ("p99 <= 1.5 ms", hop99 <= 1.5),
-             (f"p50 <= 1.3x bandwidth floor ({floor['none']:.3f} ms)", hop50 <= 1.3 * floor["none"])]
+             (f"p50 <= 1.3x bandwidth floor ({floor[main_kind]:.3f} ms)", hop50 <= 1.3 * floor[main_kind])]
     for k, q in quant.items():
         q["goals_met"][f"p50 <= 1.3x bandwidth floor ({floor[k]:.3f} ms)"] = bool(q["hop_p50_ms"] <= 1.3 * floor[k])
         q["bandwidth_floor_ratio"] = q["hop_p50_ms"] / floor[k]
-    figures["bandwidth_floor_ratio"] = hop50 / floor["none"]
+    figures["bandwidth_floor_ratio"] = hop50 / floor[main_kind]
     if figures["speedup_vs_torch"] is not None:
         goals.append(("speedup vs torch >= 2.5x", figures["speedup_vs_torch"] >= 2.5))
     figures["goals_met"] = {g: bool(ok) for g, ok in goals}
-    print("goals, float32 bundle: " + ", ".join(f"{g}: {'met' if ok else 'NOT met'}" for g, ok in goals))
+    print(f"goals, {main_label} bundle: " + ", ".join(f"{g}: {'met' if ok else 'NOT met'}" for g, ok in goals))
     for k, q in quant.items():
         qg = dict(q["goals_met"])
         if figures.get("torch_hop_p50_ms"):
