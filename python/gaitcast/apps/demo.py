@@ -78,7 +78,7 @@ def _offline(run, recs) -> dict:
 
 
 def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none",
-             view: str | None = None, view_public: bool = False) -> dict:
+             budget_deg: float | None = None, view: str | None = None, view_public: bool = False) -> dict:
     """The demo; `view` ([HOST:]PORT) serves the live view of its session from the start (the page
     waits while the models train)."""
     out = Path(out)
@@ -89,13 +89,13 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
     if view is not None:
         viewer = start_view(out / "session", view, view_public, print_fn=lambda m: print_fn(m, flush=True))
     try:
-        return _run_demo(out, quick, link, print_fn, quantize)
+        return _run_demo(out, quick, link, print_fn, quantize, budget_deg)
     finally:
         if viewer is not None:
             viewer.stop()
 
 
-def _run_demo(out, quick: bool, link: str, print_fn, quantize: str) -> dict:
+def _run_demo(out, quick: bool, link: str, print_fn, quantize: str, budget_deg: float | None = None) -> dict:
     from gaitcast.training.export import export_run  # deferred: torch (train extra)
     from gaitcast.training.run import split_target, train_pipeline  # deferred: torch (train extra)
     plan = QUICK if quick else FULL
@@ -131,9 +131,24 @@ def _run_demo(out, quick: bool, link: str, print_fn, quantize: str) -> dict:
         pr.note(f"{name:9s} RMSE {a['rmse']:.2f} deg  NRMSE {a['nrmse']:.3f}  R2 {a['r2']:.3f}")
 
     pr.stage("export the proposed model as a bundle (ONNX + manifest)"
-             + (f", weights quantised ({quantize})" if quantize != "none" else ""))
+             + (", precision measured here (--quantize auto)" if quantize == "auto" else
+                f", weights quantised ({quantize})" if quantize != "none" else ""))
+    choice = None
+    if quantize == "auto":  # measured here: the fastest precision within the budget (docs/bundle.md)
+        from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG  # deferred: as the imports above
+
+        choice = {"budget_deg": DEFAULT_BUDGET_DEG if budget_deg is None else budget_deg,
+                  "hops": 600 if quick else 2000, "log": pr.note}
     parity = export_run(out / "runs" / "proposed", out / "bundle", overwrite=True,
-                        data_raw=test[0].emg[: int(10 * test[0].emg_fs)], quantize=quantize)
+                        data_raw=test[0].emg[: int(10 * test[0].emg_fs)], quantize=quantize,
+                        accuracy_recording=list(calib) if quantize == "auto" else None, choice=choice)
+    if quantize == "auto":
+        from gaitcast.bundle.choice import format_choice  # deferred: as the imports above
+
+        pc = parity.pop("precision_choice")
+        for line in format_choice(pc).splitlines():
+            pr.note(line.strip())
+        quantize = f"auto: {pc['chosen']}"
     pr.note(f"bundle {out / 'bundle'}; ONNX vs torch max deviation {json.dumps(parity, default=str)[:160]}")
 
     pr.stage(f"start the exoskeleton simulator ({link}, wire-time emulation) on a pseudo-terminal")
