@@ -27,7 +27,8 @@ if(GAITCAST_BUILD_TESTS)
       "  or configure with -DGAITCAST_BUILD_TESTS=OFF to skip the C++ tests.")
   endif()
   add_executable(test_firmware
-    tests/test_frame.cpp tests/test_firmware.cpp tests/test_mit.cpp tests/test_knee.cpp)
+    tests/test_frame.cpp tests/test_firmware.cpp tests/test_mit.cpp tests/test_knee.cpp
+    tests/test_property.cpp)
   target_link_libraries(test_firmware PRIVATE gaitcast_firmware gaitcast_warnings
                         nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
   target_compile_definitions(test_firmware PRIVATE

@@ -172,14 +172,9 @@ class MitActuator {
                               static_cast<unsigned>(s.size()), motor_pos(), now_us))
       return std::nullopt;
     ++commands_;
-    gc_mit_reply_t rep;
-    rep.p = motor_pos() - motor_.zero_offset_rad;
-    rep.v = gear_ * knee_.velocity_dps * 0.017453292519943295;
-    rep.t = last_torque_;
-    rep.temperature_c = knee_.temperature_c;
-    rep.error = knee_.temperature_c > 80.0f ? 1 : 0;  // motor over-temperature
     uint8_t out[8];
-    unsigned n = gc_mit_pack_reply(profile_, &motor_.range, motor_.motor_id, &rep, long_, out);
+    unsigned n = gc_mit_motor_reply(&motor_, motor_pos(), gear_ * knee_.velocity_dps * 0.017453292519943295,
+                                    last_torque_, knee_.temperature_c, 80.0, long_, out);
     return py::bytes(reinterpret_cast<const char*>(out), n);
   }
   void advance(uint32_t now_us) {

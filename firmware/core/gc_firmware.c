@@ -1,5 +1,6 @@
 #include "gc_firmware.h"
 
+#include <stdint.h>
 #include <string.h>
 
 /* ---- configuration ---------------------------------------------------------------------- */
@@ -27,6 +28,21 @@ void gc_gains_default(gc_gains_t *g) {
   g->over_temp_c = 80.0f;
   g->tracking_error_deg = 30.0f;
   g->tracking_error_us = 500000u;
+  g->sensor_angle_min_deg = -45.0f;  /* well past any orthosis's hyperextension stop */
+  g->sensor_angle_max_deg = 180.0f;  /* past full flexion (~160 deg) */
+  g->sensor_velocity_max_dps = 3000.0f; /* ~3x a sprinting knee's swing velocity */
+  g->sensor_torque_max_nm = 200.0f;  /* ~5x the actuator's limit */
+  g->sensor_temp_min_c = -40.0f;
+  g->sensor_temp_max_c = 200.0f;
+}
+
+static int finite_in(float x, float lo, float hi) { return x >= lo && x <= hi; } /* NaN: 0 */
+
+int gc_measurement_valid(const gc_measurement_t *m, const gc_gains_t *g) {
+  return finite_in(m->angle_deg, g->sensor_angle_min_deg, g->sensor_angle_max_deg) &&
+         finite_in(m->velocity_dps, -g->sensor_velocity_max_dps, g->sensor_velocity_max_dps) &&
+         finite_in(m->torque_nm, -g->sensor_torque_max_nm, g->sensor_torque_max_nm) &&
+         finite_in(m->temperature_c, g->sensor_temp_min_c, g->sensor_temp_max_c);
 }
 
 int gc_config_valid(const gc_config_t *c, const gc_config_limits_t *l) {
@@ -42,6 +58,7 @@ void gc_fw_init(gc_fw_t *fw, uint32_t now_us) {
   gc_config_limits_default(&fw->limits);
   gc_gains_default(&fw->gains);
   fw->meas.temperature_c = 25.0f;
+  fw->meas_valid = 1;
   fw->state = GC_STATE_IDLE;
   fw->now_us = now_us;
   fw->last_tick_us = now_us;
@@ -87,6 +104,7 @@ static void send_config(gc_fw_t *fw) {
 
 static int16_t to_centi(float x) {
   float c = x * 100.0f;
+  if (c != c) return INT16_MIN; /* NaN (a sensor fault): the most negative value, never a cast */
   if (c >= 32767.0f) return 32767;
   if (c <= -32768.0f) return -32768;
   return (int16_t)(c >= 0 ? c + 0.5f : c - 0.5f);
@@ -105,14 +123,18 @@ static void send_telemetry(gc_fw_t *fw, uint16_t seq, uint32_t t_emg_us) {
   send(fw, GC_CMD_TELEMETRY, p, sizeof p);
 }
 
+static float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
 /* ---- commands --------------------------------------------------------------------------- */
 
 static void enter_active(gc_fw_t *fw) {
   fw->state = GC_STATE_ACTIVE;
   fw->seq_valid = 0; /* ENABLE resets the sequence window */
   /* Start from where the joint is: the first target is rate-limited from here (no jump). */
-  fw->setpoint_deg = fw->meas.angle_deg;
-  fw->target_deg = fw->meas.angle_deg;
+  /* ENABLE checked the angle to 0.01 deg; the clamp keeps the setpoint exactly inside. */
+  fw->setpoint_deg = clampf(fw->meas.angle_deg, (float)fw->config.min_angle_cdeg / 100.0f,
+                            (float)fw->config.max_angle_cdeg / 100.0f);
+  fw->target_deg = fw->setpoint_deg;
   fw->target_vel_dps = 0.0f;
   fw->ref_vel_dps = 0.0f;
   fw->last_target_us = fw->now_us; /* the watchdog runs from ENABLE */
@@ -236,6 +258,19 @@ static void on_frame(void *ctx, const gc_frame_t *f) {
         send_nack(fw, f->cmd, GC_NACK_NOT_ENABLED);
         return;
       }
+      /* The setpoint starts at the measured angle: it must be a real angle inside the limits,
+       * else the first tick would push the joint (or compute NaN). */
+      if (!fw->meas_valid) {
+        fw->state = GC_STATE_FAULT;
+        fw->faults |= GC_FAULT_SENSOR;
+        send_nack(fw, f->cmd, GC_NACK_NOT_ENABLED);
+        return;
+      }
+      if (to_centi(fw->meas.angle_deg) < fw->config.min_angle_cdeg ||
+          to_centi(fw->meas.angle_deg) > fw->config.max_angle_cdeg) {
+        send_nack(fw, f->cmd, GC_NACK_OUT_OF_RANGE);
+        return;
+      }
       enter_active(fw);
       send_status(fw);
       return;
@@ -247,6 +282,10 @@ static void on_frame(void *ctx, const gc_frame_t *f) {
       fw->faults = 0;
       fw->link_errors_seen = fw->parser.crc_errors + fw->parser.frame_errors;
       if (fw->state == GC_STATE_SAFE || fw->state == GC_STATE_FAULT) fw->state = GC_STATE_IDLE;
+      if (!fw->meas_valid) { /* the sensor still lies: the fault stays */
+        fw->state = GC_STATE_FAULT;
+        fw->faults = GC_FAULT_SENSOR;
+      }
       send_status(fw);
       return;
     case GC_CMD_GET_STATUS:
@@ -278,8 +317,6 @@ size_t gc_fw_take_tx(gc_fw_t *fw, uint8_t *out, size_t cap) {
 
 /* ---- controller step -------------------------------------------------------------------- */
 
-static float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
-
 float gc_fw_tick(gc_fw_t *fw, uint32_t now_us, const gc_measurement_t *m, gc_apply_event_t *ev) {
   float dt = fw->have_tick ? (float)(uint32_t)(now_us - fw->last_tick_us) * 1e-6f : 0.0f;
   fw->have_tick = 1;
@@ -287,6 +324,15 @@ float gc_fw_tick(gc_fw_t *fw, uint32_t now_us, const gc_measurement_t *m, gc_app
   fw->now_us = now_us;
   fw->meas = *m;
   if (ev) ev->applied = 0;
+  fw->meas_valid = (uint8_t)gc_measurement_valid(m, &fw->gains);
+  if (!fw->meas_valid) {
+    /* Any state: a controller fed a broken encoder must not act on it (zero torque). */
+    fw->state = GC_STATE_FAULT;
+    fw->faults |= GC_FAULT_SENSOR;
+    ++fw->sensor_faults;
+    fw->apply_pending = 0;
+    return 0.0f;
+  }
 
   if (m->temperature_c > fw->gains.over_temp_c && fw->state != GC_STATE_FAULT) {
     fw->state = GC_STATE_FAULT;
@@ -340,5 +386,6 @@ float gc_fw_tick(gc_fw_t *fw, uint32_t now_us, const gc_measurement_t *m, gc_app
   } else if (fw->state == GC_STATE_SAFE) {
     torque = -g->safe_damping_nm_s_per_deg * m->velocity_dps;
   }
+  if (torque != torque) return 0.0f; /* unreachable with a valid measurement; never NaN out */
   return clampf(torque, -g->torque_limit_nm, g->torque_limit_nm);
 }

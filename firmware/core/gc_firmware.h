@@ -51,7 +51,8 @@ enum {
   GC_FAULT_RATE_CLAMP = 1u << 2,
   GC_FAULT_LINK = 1u << 3,
   GC_FAULT_OVER_TEMP = 1u << 4,
-  GC_FAULT_TRACKING = 1u << 5
+  GC_FAULT_TRACKING = 1u << 5,
+  GC_FAULT_SENSOR = 1u << 6 /* a non-finite or implausible measurement: FAULT, zero torque */
 };
 
 enum {
@@ -86,6 +87,12 @@ typedef struct {
   float over_temp_c;
   float tracking_error_deg;        /* |setpoint - angle| above this ... */
   uint32_t tracking_error_us;      /* ... for this long is a tracking fault */
+  /* A measurement outside these bounds (or NaN/inf) is a sensor fault: no joint of a knee
+   * exoskeleton reads there, so the encoder, its wiring or the ADC is broken. */
+  float sensor_angle_min_deg, sensor_angle_max_deg;
+  float sensor_velocity_max_dps;
+  float sensor_torque_max_nm;
+  float sensor_temp_min_c, sensor_temp_max_c;
 } gc_gains_t;
 
 typedef struct {
@@ -128,6 +135,8 @@ typedef struct {
   uint32_t targets_accepted;
   uint32_t nacks_sent;
   uint32_t tx_overflows;
+  uint32_t sensor_faults;  /* ticks that carried a bad measurement */
+  uint8_t meas_valid;      /* the latest measurement passed the sensor checks */
   /* reply bytes waiting to be sent */
   uint8_t tx[GC_TX_CAPACITY];
   size_t tx_len;
@@ -145,6 +154,8 @@ void gc_config_limits_default(gc_config_limits_t *l);
 void gc_gains_default(gc_gains_t *g);
 /* 1 when the configuration is valid under the limits (min < max, in range, rate > 0). */
 int gc_config_valid(const gc_config_t *c, const gc_config_limits_t *l);
+/* 1 when every field of m is finite and inside the gains' sensor bounds. */
+int gc_measurement_valid(const gc_measurement_t *m, const gc_gains_t *g);
 
 void gc_fw_init(gc_fw_t *fw, uint32_t now_us);
 /* Handle received UART bytes (any split) at now_us; replies are appended to the tx buffer. */

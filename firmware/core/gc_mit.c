@@ -70,6 +70,7 @@ void gc_mit_unpack_cmd(int profile, const gc_mit_range_t *r, const uint8_t in[8]
 static const double kRadToDeg = 57.29577951308232;
 
 static int16_t sat16(double x) {
+  if (x != x) return 0; /* NaN: never cast */
   double r = floor(x + 0.5);
   if (r > 32767.0) return 32767;
   if (r < -32768.0) return -32768;
@@ -78,7 +79,7 @@ static int16_t sat16(double x) {
 
 unsigned gc_mit_pack_reply(int profile, const gc_mit_range_t *r, uint8_t motor_id,
                            const gc_mit_reply_t *s, int legacy_long, uint8_t out[8]) {
-  double temp = floor(s->temperature_c + 0.5);
+  double temp = s->temperature_c == s->temperature_c ? floor(s->temperature_c + 0.5) : 0.0;
   if (profile == GC_MIT_CUBEMARS_V3) {
     double erpm = s->v * 60.0 / (2.0 * 3.141592653589793) * r->gear_ratio * r->pole_pairs;
     double amps = s->t / r->kt_nm_per_a;
@@ -170,6 +171,7 @@ int gc_mit_motor_receive(gc_mit_motor_t *m, const uint8_t *data, unsigned dlc, d
   switch (gc_mit_special(data, dlc)) {
     case GC_MIT_ENTER:
       m->motor_mode = 1;
+      m->encoder_fault = 0; /* re-checked at the next torque step */
       memset(&m->cmd, 0, sizeof m->cmd);
       m->last_cmd_us = now_us;
       m->timed_out = 0;
@@ -179,7 +181,11 @@ int gc_mit_motor_receive(gc_mit_motor_t *m, const uint8_t *data, unsigned dlc, d
       memset(&m->cmd, 0, sizeof m->cmd);
       return 1;
     case GC_MIT_ZERO:
-      m->zero_offset_rad = pos_rad;
+      /* A broken encoder's reading is not a zero. */
+      if (pos_rad >= -GC_MIT_SENSOR_MAX_POS_RAD && pos_rad <= GC_MIT_SENSOR_MAX_POS_RAD)
+        m->zero_offset_rad = pos_rad;
+      else
+        m->encoder_fault = 1;
       return 1;
     default:
       break;
@@ -192,7 +198,12 @@ int gc_mit_motor_receive(gc_mit_motor_t *m, const uint8_t *data, unsigned dlc, d
 }
 
 double gc_mit_motor_torque(gc_mit_motor_t *m, double pos_rad, double vel_rad_s, uint32_t now_us) {
-  if (!m->motor_mode) return 0.0;
+  if (!(pos_rad >= -GC_MIT_SENSOR_MAX_POS_RAD && pos_rad <= GC_MIT_SENSOR_MAX_POS_RAD &&
+        vel_rad_s >= -GC_MIT_SENSOR_MAX_VEL_RAD_S && vel_rad_s <= GC_MIT_SENSOR_MAX_VEL_RAD_S)) {
+    m->encoder_fault = 1; /* also NaN: a PD law on a broken encoder is not applied */
+    ++m->encoder_faults;
+  }
+  if (!m->motor_mode || m->encoder_fault) return 0.0;
   if (!m->timed_out && (uint32_t)(now_us - m->last_cmd_us) > m->timeout_us) {
     m->timed_out = 1;
     ++m->timeouts;
@@ -201,7 +212,22 @@ double gc_mit_motor_torque(gc_mit_motor_t *m, double pos_rad, double vel_rad_s, 
   const gc_mit_cmd_t *c = &m->cmd;
   double p = pos_rad - m->zero_offset_rad;
   double t = c->kp * (c->p - p) + c->kd * (c->v - vel_rad_s) + c->t;
+  if (t != t) return 0.0;
   if (t > m->range.t_max) t = m->range.t_max;
   if (t < m->range.t_min) t = m->range.t_min;
   return t;
+}
+
+unsigned gc_mit_motor_reply(const gc_mit_motor_t *m, double pos_rad, double vel_rad_s,
+                            double torque_nm, double temperature_c, double over_temp_c,
+                            int legacy_long, uint8_t out[8]) {
+  gc_mit_reply_t rep;
+  rep.p = pos_rad - m->zero_offset_rad;
+  rep.v = vel_rad_s;
+  rep.t = torque_nm;
+  rep.temperature_c = temperature_c;
+  rep.error = m->encoder_fault ? (uint8_t)GC_MIT_ERROR_ENCODER
+              : (temperature_c > over_temp_c ? (uint8_t)GC_MIT_ERROR_OVER_TEMP
+                                             : (uint8_t)GC_MIT_ERROR_NONE);
+  return gc_mit_pack_reply(m->profile, &m->range, m->motor_id, &rep, legacy_long, out);
 }

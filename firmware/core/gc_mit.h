@@ -70,7 +70,15 @@ typedef struct {
   double zero_offset_rad;   /* set by ZERO */
   uint32_t timeouts;
   uint8_t timed_out;
+  uint8_t encoder_fault;    /* a non-finite or implausible position/velocity: zero torque and
+                               error 5 (encoder) in the reply, until the next ENTER */
+  uint32_t encoder_faults;  /* torque steps that saw a bad measurement */
 } gc_mit_motor_t;
+
+enum { GC_MIT_ERROR_NONE = 0, GC_MIT_ERROR_OVER_TEMP = 1, GC_MIT_ERROR_ENCODER = 5 };
+/* Bounds past which a measurement is a broken encoder (rad, rad/s at the actuator's output). */
+#define GC_MIT_SENSOR_MAX_POS_RAD 1000.0
+#define GC_MIT_SENSOR_MAX_VEL_RAD_S 1000.0
 
 void gc_mit_motor_init(gc_mit_motor_t *m, int profile, const gc_mit_range_t *r, uint8_t motor_id,
                        uint32_t timeout_us, uint32_t now_us);
@@ -78,6 +86,11 @@ void gc_mit_motor_init(gc_mit_motor_t *m, int profile, const gc_mit_range_t *r, 
  * Returns 1 when the frame is answered with a reply (every frame to this motor is). */
 int gc_mit_motor_receive(gc_mit_motor_t *m, const uint8_t *data, unsigned dlc, double pos_rad,
                          uint32_t now_us);
+/* The motor's reply to a frame: position relative to its zero, error 5 while its encoder is
+ * faulted, 1 above over_temp_c. Returns the DLC, as gc_mit_pack_reply. */
+unsigned gc_mit_motor_reply(const gc_mit_motor_t *m, double pos_rad, double vel_rad_s,
+                            double torque_nm, double temperature_c, double over_temp_c,
+                            int legacy_long, uint8_t out[8]);
 /* Torque the motor applies at now_us for measured (unzeroed) position and velocity. */
 double gc_mit_motor_torque(gc_mit_motor_t *m, double pos_rad, double vel_rad_s, uint32_t now_us);
 

@@ -235,4 +235,61 @@ TEST(Firmware, ConfigValidation) {
   EXPECT_FALSE(gc_config_valid(&c, &l));
 }
 
+TEST(Firmware, NonFiniteMeasurementFaultsWithZeroTorqueAndIsReported) {
+  for (int field = 0; field < 4; ++field) {
+    Rig r(30.0f);
+    r.send(frame(GC_CMD_ENABLE));
+    r.send(target(1, 40.0f));
+    r.run_ms(5);
+    ASSERT_EQ(r.fw.state, GC_STATE_ACTIVE);
+    gc_measurement_t m;
+    gc_knee_measure(&r.knee, &m);
+    float* f[] = {&m.angle_deg, &m.velocity_dps, &m.torque_nm, &m.temperature_c};
+    *f[field] = field % 2 ? INFINITY : NAN;
+    r.now += 1000;
+    EXPECT_EQ(gc_fw_tick(&r.fw, r.now, &m, nullptr), 0.0f) << field;
+    EXPECT_EQ(r.fw.state, GC_STATE_FAULT);
+    auto st = r.send(frame(GC_CMD_GET_STATUS));
+    ASSERT_EQ(reply_cmd(st), GC_CMD_STATUS);
+    EXPECT_EQ(st[3], GC_STATE_FAULT);
+    EXPECT_TRUE(st[4] & GC_FAULT_SENSOR);
+    // Still lying: CLEAR_FAULTS keeps the fault, ENABLE is refused.
+    auto c = r.send(frame(GC_CMD_CLEAR_FAULTS));
+    EXPECT_EQ(c[3], GC_STATE_FAULT);
+    EXPECT_TRUE(c[4] & GC_FAULT_SENSOR);
+    EXPECT_EQ(reply_cmd(r.send(frame(GC_CMD_ENABLE))), GC_CMD_NACK);
+    // A good sample again: CLEAR_FAULTS, ENABLE, and the setpoint starts at the real angle.
+    r.run_ms(1);
+    r.send(frame(GC_CMD_CLEAR_FAULTS));
+    EXPECT_EQ(r.fw.state, GC_STATE_IDLE);
+    EXPECT_EQ(reply_cmd(r.send(frame(GC_CMD_ENABLE))), GC_CMD_STATUS);
+    EXPECT_NEAR(r.fw.setpoint_deg, r.knee.angle_deg, 0.1f);
+  }
+}
+
+TEST(Firmware, ImplausibleMeasurementIsASensorFault) {
+  gc_fw_t fw;
+  gc_fw_init(&fw, 0);
+  gc_measurement_t m{1e30f, 0.0f, 0.0f, 25.0f};
+  EXPECT_EQ(gc_fw_tick(&fw, 1000, &m, nullptr), 0.0f);
+  EXPECT_EQ(fw.state, GC_STATE_FAULT);
+  EXPECT_TRUE(fw.faults & GC_FAULT_SENSOR);
+  EXPECT_EQ(fw.sensor_faults, 1u);
+}
+
+TEST(Firmware, EnableRefusedWhenTheJointIsOutsideTheLimits) {
+  Rig r(60.0f);
+  // Limits 0..50 deg, joint at 60: ENABLE would start the setpoint outside them.
+  std::vector<uint8_t> p(GC_LEN_CONFIG);
+  gc_put_u16(p.data(), 150);
+  gc_put_i16(p.data() + 2, 0);
+  gc_put_i16(p.data() + 4, 5000);
+  gc_put_u16(p.data() + 6, 50000);
+  ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_SET_CONFIG, p))), GC_CMD_CONFIG);
+  auto n = r.send(frame(GC_CMD_ENABLE));
+  ASSERT_EQ(reply_cmd(n), GC_CMD_NACK);
+  EXPECT_EQ(n[4], GC_NACK_OUT_OF_RANGE);
+  EXPECT_EQ(r.fw.state, GC_STATE_IDLE);
+}
+
 }  // namespace

@@ -30,9 +30,11 @@ IDLE, ACTIVE, SAFE, FAULT = 0, 1, 2, 3
 
 FAULT_WATCHDOG, FAULT_JOINT_CLAMP, FAULT_RATE_CLAMP = 1 << 0, 1 << 1, 1 << 2
 FAULT_LINK, FAULT_OVER_TEMP, FAULT_TRACKING = 1 << 3, 1 << 4, 1 << 5
+FAULT_SENSOR = 1 << 6  # a non-finite or implausible measurement: FAULT, zero torque
 FAULT_NAMES = {FAULT_WATCHDOG: "watchdog", FAULT_JOINT_CLAMP: "joint_clamp",
                FAULT_RATE_CLAMP: "rate_clamp", FAULT_LINK: "link_errors",
-               FAULT_OVER_TEMP: "over_temperature", FAULT_TRACKING: "tracking_error"}
+               FAULT_OVER_TEMP: "over_temperature", FAULT_TRACKING: "tracking_error",
+               FAULT_SENSOR: "sensor"}
 
 NACK_UNKNOWN_CMD, NACK_BAD_LENGTH, NACK_NOT_ENABLED, NACK_OUT_OF_RANGE, NACK_STALE_SEQ = 1, 2, 3, 4, 5
 NACK_NAMES = {1: "unknown command", 2: "bad length", 3: "not enabled / wrong state",

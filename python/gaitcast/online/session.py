@@ -42,8 +42,8 @@ _NOT_CLEAN = 4 | 8 | 16 | 32 | 64 | 128
 _HELD = 8
 _STATE_NAMES = {0: "IDLE", 1: "ACTIVE", 2: "SAFE", 3: "FAULT"}
 _FAULT_NAMES = {1: "watchdog", 2: "joint_clamp", 4: "rate_clamp", 8: "link_errors",
-                16: "over_temperature", 32: "tracking_error"}
-_REPORTED_FAULTS = 1 | 8 | 16 | 32   # clamp bits are routine, reported through counters
+                16: "over_temperature", 32: "tracking_error", 64: "sensor"}
+_REPORTED_FAULTS = 1 | 8 | 16 | 32 | 64   # clamp bits are routine, reported through counters
 
 
 class OnlineSession:
