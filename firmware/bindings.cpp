@@ -217,6 +217,16 @@ PYBIND11_MODULE(_firmware, m) {
       .def_property_readonly("faults", [](const UartDevice& d) { return d.fw_.faults; })
       .def_property_readonly("setpoint_deg", [](const UartDevice& d) { return d.fw_.setpoint_deg; })
       .def_property_readonly("watchdog_ms", [](const UartDevice& d) { return d.fw_.config.watchdog_ms; })
+      .def_property_readonly("config", [](const UartDevice& d) {
+        py::dict c;
+        c["watchdog_ms"] = d.fw_.config.watchdog_ms;
+        c["min_angle_deg"] = d.fw_.config.min_angle_cdeg / 100.0;
+        c["max_angle_deg"] = d.fw_.config.max_angle_cdeg / 100.0;
+        c["max_rate_dps"] = d.fw_.config.max_rate_cdps / 100.0;
+        return c;
+      })
+      .def_property_readonly("target_deg", [](const UartDevice& d) { return d.fw_.target_deg; })
+      .def_property_readonly("sensor_faults", [](const UartDevice& d) { return d.fw_.sensor_faults; })
       .def_property_readonly("angle_deg", [](const UartDevice& d) { return d.knee_.angle_deg; })
       .def_property_readonly("velocity_dps", [](const UartDevice& d) { return d.knee_.velocity_dps; })
       .def_property_readonly("torque_nm", [](const UartDevice& d) { return d.knee_.torque_nm; })

@@ -30,7 +30,8 @@ class CanSimulator(Runner):
                  frame_time: bool = False, faults: Faults | None = None,
                  candump_log: str | None = None, target_log: str | None = None,
                  duration_s: float | None = None, status_line: bool = False,
-                 start_angle_deg: float = 10.0, knee: dict | None = None, motor_range=None) -> None:
+                 start_angle_deg: float = 10.0, knee: dict | None = None, motor_range=None,
+                 mit_mode: bool = True) -> None:
         super().__init__(faults, duration_s, status_line)
         from dataclasses import asdict
 
@@ -46,6 +47,9 @@ class CanSimulator(Runner):
                                               int(motor_timeout_ms * 1000), gear_ratio, offset_rad,
                                               legacy_long, now_us(), start_angle_deg, knee or {})
         self.interface, self.profile = interface, profile
+        # False: the motor runs another control mode (servo, velocity...) and ignores MIT frames,
+        # as an AK motor does until it is switched to MIT mode: the fault of TMotorCANControl #19.
+        self.mit_mode = mit_mode
         self.frame_time = frame_time
         self.bitrate = 1_000_000
         self.targets = TargetLog(target_log)
@@ -60,7 +64,7 @@ class CanSimulator(Runner):
             from gaitcast_sim.pty_link import PtyLink
             from gaitcast_sim.slcan import SlcanAdapter
             self.pty = PtyLink(pty_link)
-            self._adapter = SlcanAdapter(self.pty, self._on_frame)
+            self._adapter = SlcanAdapter(self.pty, self._on_frame, self._bus_fault)
             self.path = self.pty.path
         else:
             import can
@@ -114,8 +118,17 @@ class CanSimulator(Runner):
     def _deliver_due(self, arb: int, data: bytes) -> None:
         self._deliver(arb, data, now_us())
 
+    def _bus_fault(self) -> str | None:
+        t_s = time.monotonic() - self.started_at
+        if self.faults.bus_off_at(t_s):
+            return "bus_off"
+        return "passive" if self.faults.error_burst(t_s) else None
+
     def _deliver(self, arb: int, data: bytes, t_us: int) -> None:
         self.actuator.advance(t_us)
+        if not self.mit_mode or (self._bus is not None and self._bus_fault() == "bus_off"):
+            self.other_frames += 1
+            return
         reply = self.actuator.receive(arb, data, t_us)
         if reply is None:
             self.other_frames += 1
@@ -153,7 +166,30 @@ class CanSimulator(Runner):
 
     _pending_apply = None
 
+    _bus_was = None
+
+    def _bus_error_frames(self) -> None:
+        """virtual/socketcan: the controller's error frames (linux/can/error.h) on each change of
+        the bus state, as a kernel with restart-ms reports them: passive, bus-off, restarted."""
+        state = self._bus_fault()
+        if state == self._bus_was or self._bus is None:
+            return
+        import can
+        if state == "bus_off":
+            arb, data = 0x40, bytes(8)                        # CAN_ERR_BUSOFF
+        elif state == "passive":
+            arb, data = 0x04, bytes([0, 0x20, 0, 0, 0, 0, 0, 0])  # CAN_ERR_CRTL, TX passive
+        else:
+            arb, data = 0x100, bytes(8)                       # CAN_ERR_RESTARTED
+        self._bus_was = state
+        self.error_frames_sent += 1
+        self._bus.send(can.Message(arbitration_id=arb, is_error_frame=True, data=data))
+
+    error_frames_sent = 0
+
     def tick(self, t_us: int) -> None:
+        if self._bus is not None and (self.faults.bus_off or self.faults.error_bursts):
+            self._bus_error_frames()
         before = self.next_tick_us()
         self.actuator.advance(t_us)
         if self._pending_apply is not None and self.next_tick_us() != before:
@@ -196,4 +232,7 @@ class CanSimulator(Runner):
                 "commands": self.actuator.commands, "ignored_frames": self.other_frames,
                 "motor_timeouts": self.actuator.timeouts, "motor_mode": self.actuator.motor_mode,
                 "slcan_errors": self._adapter.errors if self._adapter else 0,
+                "bus_off_entries": self._adapter.bus_off_entries if self._adapter else 0,
+                "refused_frames": self._adapter.refused_frames if self._adapter else 0,
+                "error_frames_sent": self.error_frames_sent,
                 "faults_injected": dict(self.faults.counts), "rx_to_apply_ms": percentiles(apply)}

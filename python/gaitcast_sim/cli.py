@@ -27,6 +27,12 @@ def _faults_args(p: argparse.ArgumentParser) -> None:
                    help="the device hears and answers nothing for a while (repeatable)")
     g.add_argument("--disconnect-after", type=float, metavar="S", help="close the link after S s")
     g.add_argument("--temp-rise", metavar="AT_S:DEGREES", help="heat the joint by DEGREES at AT_S")
+    g.add_argument("--error-burst", action="append", default=[], metavar="START_S:DURATION_S",
+                   help="CAN: the bus is error-passive for a while (slcan F flags; error frames on "
+                        "virtual/socketcan)")
+    g.add_argument("--bus-off", action="append", default=[], metavar="START_S:DURATION_S",
+                   help="CAN: bus-off for DURATION_S (inf: never comes back); slcan stays bus-off "
+                        "until the host closes and re-opens the adapter")
     g.add_argument("--seed", type=int, default=0, help="random seed of the fault injector")
 
 
@@ -65,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--motor-timeout-ms", type=float, default=100.0,
                    help="no command for this long: zero torque")
     c.add_argument("--frame-time", action="store_true", help="emulate 1 Mbit/s frame times")
+    c.add_argument("--not-mit-mode", action="store_true",
+                   help="fault: the motor is in another control mode and ignores MIT frames")
     c.add_argument("--candump-log", metavar="LOG", help="log CAN traffic as candump .log")
     _common(c)
     return parser
@@ -113,7 +121,7 @@ def format_summary(s: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from gaitcast_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise
+    from gaitcast_sim.faults import FaultError, Faults, parse_silence, parse_temp_rise, parse_window
     from gaitcast_sim.simulator import Simulator
 
     try:
@@ -121,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
                         duplicate_rate=args.duplicate_rate, latency_ms=args.latency_ms,
                         jitter_ms=args.jitter_ms,
                         silences=[parse_silence(s) for s in args.silence],
+                        error_bursts=[parse_window(s, "--error-burst") for s in args.error_burst],
+                        bus_off=[parse_window(s, "--bus-off") for s in args.bus_off],
                         disconnect_after_s=args.disconnect_after,
                         temp_rise=parse_temp_rise(args.temp_rise) if args.temp_rise else None,
                         seed=args.seed)
@@ -136,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
                             pty_link=args.pty_link, profile=args.profile, motor=args.motor,
                             motor_id=args.motor_id, gear_ratio=args.gear_ratio,
                             offset_rad=args.offset, motor_timeout_ms=args.motor_timeout_ms,
-                            frame_time=args.frame_time, candump_log=args.candump_log, **common)
+                            frame_time=args.frame_time, candump_log=args.candump_log,
+                            mit_mode=not args.not_mit_mode, **common)
     except (FaultError, ValueError, RuntimeError, OSError) as exc:
         print(f"gaitcast-sim: error: {exc}", file=sys.stderr)
         return 2

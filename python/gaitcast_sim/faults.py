@@ -24,6 +24,10 @@ class Faults:
     silences: list[tuple[float, float]] = field(default_factory=list)  # (start_s, duration_s)
     disconnect_after_s: float | None = None
     temp_rise: tuple[float, float] | None = None  # (at_s, +degC)
+    # CAN bus faults (docs/protocol.md, "Bus state and recovery"): (start_s, duration_s); a
+    # duration of inf is a bus that never comes back.
+    error_bursts: list[tuple[float, float]] = field(default_factory=list)  # error-passive
+    bus_off: list[tuple[float, float]] = field(default_factory=list)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -34,9 +38,10 @@ class Faults:
         for name in ("latency_ms", "jitter_ms"):
             if getattr(self, name) < 0:
                 raise FaultError(f"{name} must be >= 0 ms")
-        for start, dur in self.silences:
-            if start < 0 or dur <= 0:
-                raise FaultError(f"silence ({start}, {dur}) needs start >= 0 s and duration > 0 s")
+        for name in ("silences", "error_bursts", "bus_off"):
+            for start, dur in getattr(self, name):
+                if start < 0 or not dur > 0:
+                    raise FaultError(f"{name} ({start}, {dur}) needs start >= 0 s and duration > 0 s")
         self.rng = random.Random(self.seed)
         self.counts = {"dropped": 0, "corrupted_bytes": 0, "duplicated": 0, "delayed": 0,
                        "silenced": 0}
@@ -47,6 +52,12 @@ class Faults:
 
     def silent(self, t_s: float) -> bool:
         return any(start <= t_s < start + dur for start, dur in self.silences)
+
+    def error_burst(self, t_s: float) -> bool:
+        return any(start <= t_s < start + dur for start, dur in self.error_bursts)
+
+    def bus_off_at(self, t_s: float) -> bool:
+        return any(start <= t_s < start + dur for start, dur in self.bus_off)
 
     def apply(self, data: bytes, t_s: float) -> list[tuple[bytes, float]]:
         """The chunks the device will see for a received chunk, each with its extra delay (s)."""
@@ -89,3 +100,8 @@ def parse_silence(text: str) -> tuple[float, float]:
 
 def parse_temp_rise(text: str) -> tuple[float, float]:
     return _parse_pair(text, "--temp-rise", "AT_S:DEGREES", "1.0:70")
+
+
+def parse_window(text: str, option: str) -> tuple[float, float]:
+    """START_S:DURATION_S, DURATION_S may be 'inf' (never ends)."""
+    return _parse_pair(text, option, "START_S:DURATION_S (DURATION_S may be inf)", "1.0:0.5")

@@ -23,12 +23,28 @@ def encode_frame(arb_id: int, extended: bool, data: bytes) -> bytes:
     return (head + str(len(data)) + data.hex().upper()).encode() + OK
 
 
-class SlcanAdapter:
-    """Parses the host's SLCAN lines; calls on_frame(arb_id, extended, data, t_us) for frames."""
+# Status flags (F): bit 2 error warning, bit 5 error passive, bit 7 bus error. Bus-off, which
+# LAWICEL has no flag for, is reported as all three, as slcan adapter firmwares do.
+FLAGS_PASSIVE = 0x24
+FLAGS_BUS_OFF = 0xA4
 
-    def __init__(self, pty: PtyLink, on_frame: Callable[[int, bool, bytes, int], None]) -> None:
+
+class SlcanAdapter:
+    """Parses the host's SLCAN lines; calls on_frame(arb_id, extended, data, t_us) for frames.
+
+    Bus faults (`bus_fault(t_us)` returns "passive", "bus_off" or None for the physical bus): in
+    error-passive frames pass and F reports it; a bus-off latches: frames are refused (BEL) and
+    nothing is received until the host closes (C) and re-opens (O) the channel after the fault has
+    ended, as slcan adapters never leave bus-off by themselves."""
+
+    def __init__(self, pty: PtyLink, on_frame: Callable[[int, bool, bytes, int], None],
+                 bus_fault: Callable[[], str | None] | None = None) -> None:
         self.pty = pty
         self.on_frame = on_frame
+        self.bus_fault = bus_fault or (lambda: None)
+        self.bus_off = False
+        self.bus_off_entries = 0
+        self.refused_frames = 0
         self.is_open = False
         self.bitrate = 1_000_000
         self._buf = bytearray()
@@ -47,9 +63,17 @@ class SlcanAdapter:
             del self._buf[:i + 1]
             self.pty.write(self._handle(line, t_us))
 
+    def _check_bus(self) -> str | None:
+        fault = self.bus_fault()
+        if fault == "bus_off" and self.is_open and not self.bus_off:
+            self.bus_off = True
+            self.bus_off_entries += 1
+        return fault
+
     def _handle(self, line: str, t_us: int) -> bytes:
         if not line:
             return OK
+        fault = self._check_bus()
         c = line[0]
         if line in BITRATES:
             if self.is_open:
@@ -60,6 +84,8 @@ class SlcanAdapter:
             return ERR if self.is_open and c != "Z" else OK
         if c in "OL":
             self.is_open = True
+            self.bus_off = fault == "bus_off"   # re-opening while the fault lasts: bus-off again
+            self.bus_off_entries += int(self.bus_off)
             return OK
         if c == "C":
             self.is_open = False
@@ -71,7 +97,8 @@ class SlcanAdapter:
         if c == "N":
             return SERIAL
         if c == "F":
-            return b"F00\r"
+            flags = FLAGS_BUS_OFF if self.bus_off else (FLAGS_PASSIVE if fault == "passive" else 0)
+            return f"F{flags:02X}\r".encode()
         if c in "tTrR":
             if not self.is_open:
                 return ERR
@@ -86,6 +113,9 @@ class SlcanAdapter:
             except (ValueError, IndexError):
                 self.errors += 1
                 return ERR
+            if self.bus_off:
+                self.refused_frames += 1
+                return ERR
             if c in "tT":
                 self.on_frame(arb, ext, data, t_us)
             return b"Z\r" if ext else b"z\r"
@@ -93,5 +123,6 @@ class SlcanAdapter:
         return ERR
 
     def send(self, arb_id: int, extended: bool, data: bytes) -> None:
-        if self.is_open:
+        self._check_bus()
+        if self.is_open and not self.bus_off:
             self.pty.write(encode_frame(arb_id, extended, data))

@@ -25,6 +25,8 @@ def register(sub) -> None:
     p.add_argument("--lsl-config", help="your own lsl_api.cfg instead of the loopback-only one")
     p.add_argument("--link-option", action="append", default=[], metavar="KEY=VALUE",
                    help="option for the link (e.g. profile=cubemars_v3, motor_id=2)")
+    p.add_argument("--zero", metavar="FILE",
+                   help="CAN: the zero file of gaitcast zero (offset_rad, gear ratio, motor id, profile)")
     p.add_argument("--margin-ms", type=float, default=5.0,
                    help="watchdog slack: how late a stride's last block may arrive before the loop "
                         "runs that cycle without it (default 5 ms; the loop wakes on the block "
@@ -118,7 +120,12 @@ def run(args) -> int:
             print(f"run: can:virtual is in-process only: the exoskeleton simulator runs on channel "
                   f"{sim.channel!r} in this process (its latency is not a separate device's; "
                   f"use can:slcan over a pty for that)", flush=True)
-        sink = TargetSink(spec, can_log=f"{log}/can.log", **_link_options(args.link_option))
+        opts = _link_options(args.link_option)
+        if args.zero:
+            from gaitcast.online.zero import read_zero
+
+            opts = {**read_zero(args.zero), **opts}
+        sink = TargetSink(spec, can_log=f"{log}/can.log", **opts)
         session = OnlineSession(rt, source, sink, log, duration_s=args.duration,
                                 margin_ms=args.margin_ms, device_log=device_log,
                                 realtime_priority=0 if args.no_realtime else 80,

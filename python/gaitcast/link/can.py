@@ -21,6 +21,7 @@ from gaitcast.errors import ConfigError
 from gaitcast.link import mit
 from gaitcast.link import protocol as P
 from gaitcast.link.base import Link, LinkError, now_us, wrap_diff_us
+from gaitcast.link.can_bus_state import BusHealth, read_slcan_flags
 
 
 class CanLink(Link):
@@ -53,13 +54,12 @@ class CanLink(Link):
             opts.setdefault("bitrate", bitrate)
             opts.setdefault("sleep_after_open", 0.0)  # python-can waits 2 s for USB adapters
             opts.setdefault("timeout", 0.0)
-        try:
-            self.bus = can.Bus(interface=interface, channel=channel, **opts)
-        except (can.CanError, OSError, ValueError) as exc:
-            hint = {"slcan": "is the adapter (or gaitcast-sim can --interface slcan) on this port?",
-                    "socketcan": "does the interface exist and is it up (ip link set can0 up)?",
-                    "virtual": ""}[interface]
-            raise LinkError(f"cannot open CAN {interface} channel {channel!r}: {exc}. {hint}") from None
+        self._bus_opts = opts
+        self.health = BusHealth(self.stats)
+        self.reopen_every_s = 0.5     # at most one re-open attempt this often
+        self._last_reopen = -1e9
+        self.other_replies: dict[tuple[int, int], int] = {}  # (arbitration id, first byte) -> count
+        self.bus = self._open_bus()
         self._config = P.Config()
         self._state = P.IDLE
         self._faults = 0
@@ -71,6 +71,52 @@ class CanLink(Link):
         self._last_frame = None
         self._telemetry: list[P.Telemetry] = []
 
+    def _open_bus(self):
+        import can
+        try:
+            return can.Bus(interface=self.interface, channel=self.channel, **self._bus_opts)
+        except (can.CanError, OSError, ValueError) as exc:
+            hint = {"slcan": "is the adapter (or gaitcast-sim can --interface slcan) on this port?",
+                    "socketcan": "does the interface exist and is it up (ip link set can0 up)?",
+                    "virtual": ""}[self.interface]
+            raise LinkError(f"cannot open CAN {self.interface} channel {self.channel!r}: {exc}. "
+                            f"{hint}") from None
+
+    # -- bus state and recovery (docs/protocol.md, "Bus state and recovery")
+    def bus_state(self) -> str:
+        """Refresh and return the bus state: slcan asks the adapter's status flags."""
+        if self.interface == "slcan" and self.health.state != "gone":
+            try:
+                flags = read_slcan_flags(self.bus)
+            except Exception as exc:  # the port vanished
+                self.health.gone(f"slcan status read failed: {exc}")
+            else:
+                if flags is not None:
+                    self.health.on_slcan_flags(flags)
+        return self.health.state
+
+    def reopen(self) -> bool:
+        """Close and re-open the bus (slcan: C then O on a fresh port; socketcan: a new socket, the
+        kernel's restart-ms does the controller restart). True when the bus is open again."""
+        now = time.monotonic()
+        if now - self._last_reopen < self.reopen_every_s:
+            return False
+        self._last_reopen = now
+        try:
+            self.bus.shutdown()
+        except Exception:  # a vanished adapter cannot be closed cleanly
+            pass
+        try:
+            self.bus = self._open_bus()
+        except LinkError:
+            self.stats.error("bus_reopen_failed")
+            return False
+        self.health.reopens += 1
+        self.stats.error("bus_reopened")
+        self.health.set("active", "bus re-opened")
+        self._outstanding.clear()   # what was in flight before is lost
+        return True
+
     # -- frames
     def _send(self, data: bytes) -> None:
         import can
@@ -79,20 +125,37 @@ class CanLink(Link):
                                       data=data), timeout=self._send_timeout)
         except (can.CanError, OSError) as exc:
             self.stats.error("io")
+            if self.interface == "slcan":      # the serial port failed: the adapter is gone
+                self.health.gone(f"send failed: {exc}")
+            else:                              # socketcan refuses sends while bus-off
+                self.health.set("bus_off", f"send failed: {exc}")
             raise LinkError(f"CAN send on {self.interface}:{self.channel} failed: {exc}") from None
         self.stats.sent += 1
 
     def _is_reply(self, msg) -> bool:
         if msg.is_error_frame or msg.is_remote_frame:
             return False
-        if msg.arbitration_id != self._reply_id or msg.is_extended_id != self._reply_ext:
-            return False
-        return self.profile == "cubemars_v3" or (len(msg.data) >= 1 and msg.data[0] == self.motor_id)
+        mine = msg.arbitration_id == self._reply_id and msg.is_extended_id == self._reply_ext and (
+            self.profile == "cubemars_v3" or (len(msg.data) >= 1 and msg.data[0] == self.motor_id))
+        if not mine and msg.arbitration_id != self._cmd_id:   # not our own command echoed
+            key = (msg.arbitration_id, msg.data[0] if msg.data else -1)
+            if len(self.other_replies) < 64 or key in self.other_replies:
+                self.other_replies[key] = self.other_replies.get(key, 0) + 1
+        return mine
 
     def _recv_all(self) -> list[tuple[mit.MotorReply, int]]:
+        import can
         out = []
         for _ in range(1000):
-            msg = self.bus.recv(timeout=0)
+            try:
+                msg = self.bus.recv(timeout=0)
+            except (can.CanError, OSError) as exc:
+                self.stats.error("io")
+                self.health.gone(f"receive failed: {exc}")
+                break
+            if msg is not None and msg.is_error_frame:
+                self.health.on_error_frame(msg.arbitration_id, bytes(msg.data))
+                continue
             if msg is None:
                 ser = getattr(self.bus, "serialPortOrig", None)  # slcan: acks read as None
                 if ser is not None and ser.in_waiting:
@@ -127,8 +190,56 @@ class CanLink(Link):
             time.sleep(0.0002)
         self.stats.error("timeout")
         raise LinkError(f"no answer from motor {self.motor_id} on {self.interface}:{self.channel}"
-                        f" within {self.timeout_s * 1000:.0f} ms: is it powered, on this bus, "
-                        f"with this ID and profile ({self.profile})?")
+                        f" within {self.timeout_s * 1000:.0f} ms: {self._what_to_check()}")
+
+    def _probe_other_ids(self, ids=range(1, 17)) -> None:
+        """Exit-motor-mode (zero torque: safe before anything runs) to a few other IDs, so the
+        message can say which motor is on the bus instead."""
+        import can
+        for i in ids:
+            if i == self.motor_id:
+                continue
+            arb, ext = mit.cmd_id(self.profile, i)
+            try:
+                self.bus.send(can.Message(arbitration_id=arb, is_extended_id=ext, data=mit.EXIT),
+                              timeout=self._send_timeout)
+            except (can.CanError, OSError):
+                return
+        deadline = time.monotonic() + min(self.timeout_s, 0.2)
+        while time.monotonic() < deadline:
+            self._recv_all()
+            time.sleep(0.002)
+
+    def _what_to_check(self) -> str:
+        if self.other_replies:
+            seen = ", ".join(f"ID 0x{a:X}" + (f" (data[0] {b})" if b >= 0 else "")
+                             for a, b in list(self.other_replies)[:4])
+            return (f"frames came from {seen} instead: another motor ID answers, or this one is "
+                    f"not in MIT mode or runs another profile than {self.profile}; set motor_id "
+                    f"(--link-option motor_id=N) and profile, or put the motor in MIT mode")
+        return (f"nothing answered: check the motor's power, the CAN wiring and 120 ohm "
+                f"termination at both ends, the bitrate (1 Mbit/s), that the motor is in MIT "
+                f"(force control) mode, its ID ({self.motor_id}) and profile ({self.profile})")
+
+    def check_motor(self) -> float:
+        """Before the first ENABLE: enter motor mode, require the expected ID's MIT reply within
+        timeout_s, exit motor mode again (zero torque). Returns the measured knee angle."""
+        self.other_replies.clear()
+        try:
+            rep = self._exchange(mit.ENTER)
+        except LinkError:
+            self._probe_other_ids()
+            raise LinkError(f"motor {self.motor_id} did not answer enter-motor-mode within "
+                            f"{self.timeout_s * 1000:.0f} ms: {self._what_to_check()}") from None
+        self.last_check_reply = rep
+        try:
+            self._exchange(mit.EXIT)
+        except LinkError:
+            pass
+        if rep.error == 5:
+            raise LinkError(f"motor {self.motor_id} reports an encoder fault (error 5): check the "
+                            "encoder and its cable before enabling")
+        return self.map.to_knee(rep.p)
 
     # -- status
     def _status(self) -> P.Status:
@@ -136,6 +247,9 @@ class CanLink(Link):
                         self.stats.errors.get("crc", 0), self.stats.errors.get("frame", 0), now_us())
 
     def _check_faults(self, rep: mit.MotorReply) -> None:
+        if rep.error == 5:
+            self._faults |= P.FAULT_SENSOR
+            self._state = P.FAULT
         hot = rep.error == 1 or (rep.temperature_c is not None and rep.temperature_c > 80.0)
         if hot:
             self._faults |= P.FAULT_OVER_TEMP
@@ -148,9 +262,22 @@ class CanLink(Link):
         self._check_faults(rep)
         if self._state == P.FAULT:
             raise LinkError("motor reports over-temperature: let it cool, then clear_faults()")
+        angle = self.map.to_knee(rep.p)
+        c = self._config
+        if rep.error == 5 or not (c.min_angle_deg - 0.005 <= angle <= c.max_angle_deg + 0.005):
+            # As the UART firmware refuses ENABLE (NACK 4 / sensor fault): the motor goes limp again.
+            try:
+                self._exchange(mit.EXIT)
+            except LinkError:
+                pass
+            if rep.error == 5:
+                self._state, self._faults = P.FAULT, self._faults | P.FAULT_SENSOR
+                raise LinkError(f"motor {self.motor_id} reports an encoder fault (error 5): refused")
+            raise LinkError(f"ENABLE refused (NACK out of range): the measured angle {angle:.2f} deg "
+                            f"lies outside the limits {c.min_angle_deg:g}..{c.max_angle_deg:g} deg")
         self._state = P.ACTIVE
         self._outstanding.clear()
-        self.angle_at_enable = self.map.to_knee(rep.p)
+        self.angle_at_enable = min(max(angle, c.min_angle_deg), c.max_angle_deg)
         self._last_cmd_angle = self.angle_at_enable  # rate-limit from the measured angle
         self._last_cmd_us = now_us()
         return self._status()
@@ -168,6 +295,15 @@ class CanLink(Link):
         return self._status()
 
     def get_status(self) -> P.Status:
+        """The bus state first (slcan flags; a bus-off or vanished bus is re-opened, at most every
+        reopen_every_s), then a ping: the state is read back from the motor before any
+        re-ENABLE."""
+        if self.bus_state() in ("bus_off", "gone"):
+            if self._state == P.ACTIVE:
+                self._state, self._faults = P.SAFE, self._faults | P.FAULT_WATCHDOG
+            if not self.reopen():
+                raise LinkError(f"CAN bus {self.interface}:{self.channel} is {self.health.state}; "
+                                "re-open failed or not due yet")
         self.ping()
         return self._status()
 

@@ -584,6 +584,7 @@ class OnlineSession:
     def run(self) -> dict:
         """Run until the source ends, `duration_s` passes, or a stop is requested (SIGINT/SIGTERM
         when run on the main thread). Returns the summary (also in the log)."""
+        self._preflight()
         old_handlers = {}
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -698,6 +699,23 @@ class OnlineSession:
             self.log.meta["counters"] = summary["counters"]
             self.log.close(summary)
         return summary
+
+    def _preflight(self) -> None:
+        """Limits written and read back, the motor checked, the first angle inside the limits
+        (gaitcast.online.preflight); a failure refuses the session before anything is enabled."""
+        from gaitcast.limits import Limits
+        from gaitcast.online.preflight import PreflightError, run_preflight
+
+        limits = Limits.from_manifest(self.rt.manifest["safety"])
+        try:
+            rep = run_preflight(self.sink, limits)
+        except PreflightError as exc:
+            self.event("preflight_refused", error=str(exc))
+            with self._log_lock:
+                self.log.close({"end_reason": "preflight refused", "error": str(exc)})
+            raise
+        self.log.meta["preflight"] = rep.as_dict()
+        self.event("preflight", **rep.as_dict())
 
     def _progress_line(self, now: int, t_first) -> str:
         el = (now - t_first) / 1e6 if t_first else 0.0
