@@ -206,6 +206,7 @@ double gc_mit_motor_torque(gc_mit_motor_t *m, double pos_rad, double vel_rad_s, 
   if (!m->motor_mode || m->encoder_fault) return 0.0;
   if (!m->timed_out && (uint32_t)(now_us - m->last_cmd_us) > m->timeout_us) {
     m->timed_out = 1;
+    m->timed_out_at_us = now_us;
     ++m->timeouts;
     memset(&m->cmd, 0, sizeof m->cmd); /* Kp = Kd = tau = 0 */
   }

@@ -69,6 +69,7 @@ typedef struct {
   uint32_t timeout_us;      /* no command for this long: zero torque, as motor firmware does */
   double zero_offset_rad;   /* set by ZERO */
   uint32_t timeouts;
+  uint32_t timed_out_at_us; /* tick time of the latest timeout (for the watchdog measurement) */
   uint8_t timed_out;
   uint8_t encoder_fault;    /* a non-finite or implausible position/velocity: zero torque and
                                error 5 (encoder) in the reply, until the next ENTER */

@@ -161,6 +161,7 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
         "quantize": quantize,
         "loop": s.get("loop", {}), "device": {k: v for k, v in device.items() if not isinstance(v, (dict, list))},
         "demo_seconds": round(time.monotonic() - t_start, 1),
+        **({"bus": s["bus"]} if s.get("bus") else {}),
     }
     md = "\n".join([
         "## Proposed model vs baseline on the held-out subject (offline, every window of its test trial)", "",
@@ -194,4 +195,8 @@ def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
     print_fn(f"  missed deadlines {s['missed_deadlines']}{steal_note(s)}; targets sent {s['targets_sent']}, "
              f"telemetry received {s['telemetry_received']}; send jitter |p99| "
              f"{f(s['send_jitter_ms']['p99'], 3)} ms")
+    from gaitcast.online.bus_summary import bus_line
+
+    if (line := bus_line(s)) is not None:
+        print_fn(line)
     print_fn(f"  total demo time {s['demo_seconds']} s")

@@ -88,6 +88,10 @@ def print_summary(s: dict, out=sys.stdout) -> None:
     if "host_steal_ms" in c:
         loop_cpu = f", {c['loop_cpu_steal_ms']:g} ms of it on the loop's CPU" if "loop_cpu_steal_ms" in c else ""
         print(f"  hypervisor steal during the session: {c['host_steal_ms']:g} ms{loop_cpu}", file=out)
+    from gaitcast.online.bus_summary import bus_line
+
+    if (line := bus_line(s)) is not None:
+        print(line, file=out)
     ev = {k[6:]: v for k, v in s["counters"].items() if k.startswith("event_")}
     if ev:
         print("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(ev.items())), file=out)

@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass
 
 from gaitcast.limits import Limits
+from gaitcast.link import LinkError
+from gaitcast.link import protocol as P
 from gaitcast.online.errors import SinkError
 
 
@@ -48,8 +50,6 @@ _FIELD_WIRE = {"min_deg": "min_angle", "max_deg": "max_angle", "max_rate_deg_s":
 
 def write_limits(link, limits: Limits, watchdog_ms: int = 150) -> Limits:
     """SET_CONFIG the limits in IDLE, read them back, refuse on any mismatch (naming the field)."""
-    from gaitcast.link import protocol as P
-
     limits.check_device()
     # CAN: the state is the host's (no frame needed); UART: the device's STATUS.
     st = link._status() if hasattr(link, "check_motor") else link.get_status()

@@ -27,7 +27,10 @@ import time
 
 import numpy as np
 
+from gaitcast.limits import Limits
+
 from gaitcast.online import policy as P
+from gaitcast.online.preflight import PreflightError, run_preflight
 from gaitcast.online.clock import now_us, unwrap32
 from gaitcast.online.device_log import merge_device_log, read_target_log
 from gaitcast.online.steal_attribution import (StealSampler, attribute, attribution_summary, miss_intervals,
@@ -703,9 +706,6 @@ class OnlineSession:
     def _preflight(self) -> None:
         """Limits written and read back, the motor checked, the first angle inside the limits
         (gaitcast.online.preflight); a failure refuses the session before anything is enabled."""
-        from gaitcast.limits import Limits
-        from gaitcast.online.preflight import PreflightError, run_preflight
-
         limits = Limits.from_manifest(self.rt.manifest["safety"])
         try:
             rep = run_preflight(self.sink, limits)
@@ -774,4 +774,14 @@ class OnlineSession:
                         for k in ("gil_wait", "wake_late", "output") if k in loop_stats}},
             "threads": dict(self.threads),
             "counters": counters,
+            **({"bus": bus} if (bus := self._bus_summary()) else {}),
         }
+
+    def _bus_summary(self) -> dict | None:
+        try:
+            bus = self.sink.bus_summary()
+        except Exception:  # a summary must not fail on a vanished link
+            return None
+        if bus is not None:
+            bus["reenables"] = max(0, int(self.counters["enables"]) - 1)
+        return bus

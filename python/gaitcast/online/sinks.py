@@ -11,6 +11,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass
 
+from gaitcast.online.bus_summary import sink_bus_summary
 from gaitcast.online.clock import now_us
 from gaitcast.online.errors import SinkError
 
@@ -159,6 +160,13 @@ class TargetSink:
             lat = st.latency_percentiles_ms()
         out.update({f"latency_{k}_ms": v for k, v in lat.items() if v is not None})
         return out
+
+    def bus_summary(self) -> dict | None:
+        """CAN: the bus state, its event counts and transitions (gaitcast.online.bus_summary)."""
+        if self.link is None or not self.is_can:
+            return None
+        with self._lock:
+            return sink_bus_summary(self.link)
 
     def close(self) -> None:
         if self.link is not None:
