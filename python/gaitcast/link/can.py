@@ -258,6 +258,10 @@ class CanLink(Link):
     def enable(self) -> P.Status:
         if self._state in (P.SAFE, P.FAULT):
             raise LinkError(f"cannot enable in {P.STATE_NAMES[self._state]}: clear_faults() first")
+        self.poll()
+        if self._outstanding:      # unanswered by now: lost (an ENTER reply is no answer to them)
+            self.stats.error("lost", len(self._outstanding))
+            self._outstanding.clear()
         rep = self._exchange(mit.ENTER)
         self._check_faults(rep)
         if self._state == P.FAULT:
@@ -289,6 +293,11 @@ class CanLink(Link):
         return self._status()
 
     def clear_faults(self) -> P.Status:
+        # Targets still unanswered from before the safe state are lost; left queued, the next
+        # ENTER reply would be taken for a late answer to one of them.
+        if self._state in (P.SAFE, P.FAULT) and self._outstanding:
+            self.stats.error("lost", len(self._outstanding))
+            self._outstanding.clear()
         self._faults = 0
         if self._state in (P.SAFE, P.FAULT):
             self._state = P.IDLE
