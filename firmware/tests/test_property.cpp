@@ -167,7 +167,7 @@ TEST(Property, UartFirmwareUnderHostileMeasurementsAndBytes) {
   size_t bytes_in = 0, hostile_ticks = 0, active_ticks = 0, violations = 0;
   const float lim = fw.gains.torque_limit_nm;
   uint8_t out[GC_TX_CAPACITY];
-  for (int step = 0; step < 600000; ++step) {
+  for (int step = 0; step < 1800000; ++step) {
     unsigned what = rng() % 16;
     if (what < 9) {  // a controller tick, sometimes with a lying sensor
       now += 1000;
@@ -252,7 +252,7 @@ TEST(Property, MitMotorUnderHostileMeasurementsAndFrames) {
     uint32_t now = 0;
     gc_mit_motor_init(&m, profile, &r, 1, 100000, now);
     double pos = 0.5, vel = 0.0;
-    for (int step = 0; step < 600000; ++step) {
+    for (int step = 0; step < 1200000; ++step) {
       now += 1000;
       bool bad = rng() % 40 == 0;
       double p = bad && rng() % 2 ? hostile(rng) : pos;

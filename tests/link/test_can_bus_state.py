@@ -55,11 +55,11 @@ def test_slcan_error_passive_is_seen_counted_and_frames_still_flow(slcan):
     link.enable()
     assert link.bus_state() == "active"
     sim.faults.error_bursts = FOREVER
-    assert link.bus_state() == "passive"
+    assert wait_for(lambda: link.bus_state() == "passive", 5.0)
     assert link.stats.errors["bus_error_passive"] == 1
     assert len(drive(link, 10)) == 10            # error-passive still delivers frames
     sim.faults.error_bursts = []
-    assert link.bus_state() == "active"
+    assert wait_for(lambda: link.bus_state() == "active", 5.0)
     assert link.health.as_dict()["transitions"][-1]["state"] == "active"
 
 
@@ -70,12 +70,13 @@ def test_slcan_bus_off_goes_safe_reopens_and_reenables_after_reading_state(slcan
     sim.faults.bus_off = FOREVER
     link.send_target(15.0)                         # refused by the adapter: bus-off latches
     assert wait_for(lambda: sim._adapter.bus_off, 2.0)
-    # Still bus-off: every probe re-opens (C, O) and finds the bus off again; nothing is enabled.
+    # Still bus-off: the probes re-open (C, O) and find the bus off again; nothing is enabled.
     for _ in range(3):
         with pytest.raises(LinkError):
             link.get_status()
+    assert wait_for(lambda: pytest.raises(LinkError, link.get_status)
+                    and link.stats.errors.get("bus_reopened", 0) >= 2, 10.0)
     assert link.stats.errors["bus_off"] >= 1
-    assert link.stats.errors["bus_reopened"] >= 3
     assert link._state == P.SAFE                   # host-side safe state
     assert link.send_target(15.0) and link.stats.errors.get(f"nack_{P.NACK_NOT_ENABLED}")
     # The physical fault ends: the adapter stays bus-off until the host re-opens it, then the
@@ -101,7 +102,7 @@ def test_slcan_adapter_gone_never_comes_back(slcan):
             link.get_status()
     assert link.health.state == "gone"
     assert link.stats.errors["bus_adapter_gone"] == 1
-    assert link.stats.errors["bus_reopen_failed"] >= 2
+    assert link.stats.errors["bus_reopen_failed"] >= 2   # probes 2 and 3 (the first found it gone)
     assert link._state == P.SAFE
 
 

@@ -87,7 +87,7 @@ class CanLink(Link):
         """Refresh and return the bus state: slcan asks the adapter's status flags."""
         if self.interface == "slcan" and self.health.state != "gone":
             try:
-                flags = read_slcan_flags(self.bus)
+                flags = read_slcan_flags(self.bus, self.timeout_s)
             except Exception as exc:  # the port vanished
                 self.health.gone(f"slcan status read failed: {exc}")
             else:

@@ -587,11 +587,16 @@ class OnlineSession:
     def run(self) -> dict:
         """Run until the source ends, `duration_s` passes, or a stop is requested (SIGINT/SIGTERM
         when run on the main thread). Returns the summary (also in the log)."""
-        self._preflight()
         old_handlers = {}
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 old_handlers[sig] = signal.signal(sig, self.request_stop)
+        try:
+            self._preflight()    # a stop requested meanwhile ends the session right after it
+        except BaseException:
+            for sig, h in old_handlers.items():
+                signal.signal(sig, h)
+            raise
         rt_note = self._reader_realtime()
         try:
             self._old_affinity = os.sched_getaffinity(0)
