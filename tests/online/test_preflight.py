@@ -140,3 +140,18 @@ def test_zero_file_errors_name_the_fix(tmp_path):
     (tmp_path / "z.json").write_text('{"offset_rad": 1.0}')
     with pytest.raises(ConfigError, match="lacks gear_ratio"):
         read_zero(tmp_path / "z.json")
+
+
+def test_gaitcast_zero_command_writes_the_offset(tmp_path, capsys):
+    from gaitcast.cli import main
+    path, sim = _can(tmp_path, offset_rad=0.5, start_angle_deg=0.0)
+    with sim:
+        rc = main(["zero", "--link", f"can:slcan:{path}", "--out", str(tmp_path / "z.json")])
+    assert rc == 0
+    assert read_zero(tmp_path / "z.json")["offset_rad"] == pytest.approx(0.5, abs=1e-3)
+    assert "written to" in capsys.readouterr().out
+
+
+def test_gaitcast_zero_refuses_uart():
+    from gaitcast.cli import main
+    assert main(["zero", "--link", "uart:/dev/null", "--out", "/tmp/never.json"]) != 0
