@@ -2,6 +2,11 @@
 from __future__ import annotations
 
 import sys
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
+from gaitcast.data.loaders import load_dataset, pick_recording
+from gaitcast.errors import ConfigError
+from pathlib import Path
+import json
 
 
 def register(sub) -> None:
@@ -13,6 +18,7 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing bundle")
     p.add_argument("--data", help="a dataset at the run's rate: real windows for the ONNX-vs-torch check and, "
                                   "with --quantize, the recording whose true angle measures the accuracy cost")
+    add_format_arg(p)
     p.add_argument("--recording", help="SUBJECT/TRIAL in --data for those checks (default: the first recording of "
                                        "the run's target subject, else the first)")
     p.add_argument("--min-angle", type=float, help="joint limit, deg (default -5)")
@@ -28,8 +34,6 @@ def register(sub) -> None:
 
 
 def _recording(ds, key, target):
-    from gaitcast.data.loaders import pick_recording
-
     if key is None and target is not None:
         for r in ds.recordings:
             if r.subject == target:
@@ -38,12 +42,7 @@ def _recording(ds, key, target):
 
 
 def run(args) -> int:
-    import json
-    from pathlib import Path
-
-    from gaitcast.errors import ConfigError
-    from gaitcast.training.export import export_run
-
+    from gaitcast.training.export import export_run  # deferred: torch (train extra)
     kind = args.quantize or "none"
     if args.int8:
         if kind not in ("none", "int8"):
@@ -57,11 +56,10 @@ def run(args) -> int:
     quality = {"saturation_abs": args.saturation} if args.saturation is not None else None
     raw = rec = None
     if args.data:
-        from gaitcast.data.loaders import load_dataset
 
         target = json.loads((Path(args.run) / "run.json").read_text()).get("target") \
             if (Path(args.run) / "run.json").is_file() else None
-        rec = _recording(load_dataset(args.data), args.recording, target)
+        rec = _recording(load_dataset(args.data, **dataset_options(args)), args.recording, target)
         raw = rec.emg
     elif args.recording:
         raise ConfigError("--recording needs --data")

@@ -6,8 +6,12 @@ in the bundle's provenance). All three share the windows, mask slice, hold polic
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
+from gaitcast import predict
+from gaitcast.bundle.manifest import read_manifest
+from gaitcast.data.dataset_args import add_format_arg, dataset_options
+from gaitcast.data.loaders import load_dataset, pick_recording
+from gaitcast.errors import BundleError, ConfigError
 
 
 def register(sub) -> None:
@@ -15,6 +19,7 @@ def register(sub) -> None:
                        description=__doc__.split("\n\n")[1] if __doc__ else None)
     p.add_argument("--bundle", required=True, help="bundle folder (gaitcast export)")
     p.add_argument("--data", required=True, help="a recording or dataset (any supported format)")
+    add_format_arg(p)
     p.add_argument("--recording", help="SUBJECT/TRIAL to use when --data holds several (default: the first)")
     p.add_argument("--engine", choices=("cpp", "onnx", "torch"), default="cpp")
     p.add_argument("--run", help="trained run for --engine torch (default: the bundle's provenance run)")
@@ -26,15 +31,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.data.loaders import load_dataset, pick_recording
-    from gaitcast.errors import BundleError, ConfigError
-    from gaitcast.bundle.manifest import read_manifest
-    from gaitcast import predict as P
-
     bundle = Path(args.bundle)
     man = read_manifest(bundle)  # the runtime's own checks, for every engine
-    rec = pick_recording(load_dataset(args.data), args.recording)
-    raw = P.recording_for_bundle(rec, man)
+    rec = pick_recording(load_dataset(args.data, **dataset_options(args)), args.recording)
+    raw = predict.recording_for_bundle(rec, man)
     if args.engine == "cpp":
         block = args.block
         if block not in (None, "random"):
@@ -44,9 +44,9 @@ def run(args) -> int:
                 raise ConfigError(f"--block must be a number of samples or 'random', got {block!r}") from None
             if block < 1:
                 raise ConfigError(f"--block must be >= 1, got {block}")
-        res = P.runtime_predict(bundle, raw, block)
+        res = predict.runtime_predict(bundle, raw, block)
     elif args.engine == "onnx":
-        res = P.offline_predict(man, raw, *P.onnx_functions(bundle))
+        res = predict.offline_predict(man, raw, *predict.onnx_functions(bundle))
     else:
         run_path = args.run or (man.get("provenance") or {}).get("run")
         if not run_path or not Path(run_path).exists():
@@ -57,8 +57,8 @@ def run(args) -> int:
         r = load_run(run_path)
         timing = r.export_modules()[0] if man["models"].get("timing") else None
         model = main_export_module(r.model)
-        res = P.offline_predict(man, raw, *torch_functions(timing, model, man["variant"]["decoupled"]))
-    P.write_csv(args.out, res)
+        res = predict.offline_predict(man, raw, *torch_functions(timing, model, man["variant"]["decoupled"]))
+    predict.write_csv(args.out, res)
     n = len(res["sample_index"])
     held = int(((res["flags"] & 8) > 0).sum()) if n else 0
     print(f"gaitcast predict: {n} predictions ({held} held) for {rec.subject}/{rec.trial} with the "

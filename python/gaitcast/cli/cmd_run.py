@@ -4,6 +4,14 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from gaitcast.errors import ConfigError
+from gaitcast.online.keep_awake import KeepAwake
+from gaitcast.online.report import write_report
+from gaitcast.online.session import OnlineSession
+from gaitcast.online.sinks import TargetSink
+from gaitcast.online.sources import open_source
+from gaitcast.online.steal_attribution import steal_note
+from gaitcast.runtime import Runtime
 
 
 def register(sub) -> None:
@@ -40,8 +48,6 @@ def register(sub) -> None:
 
 
 def _link_options(items) -> dict:
-    from gaitcast.errors import ConfigError
-
     out = {}
     for it in items:
         k, sep, v = it.partition("=")
@@ -58,8 +64,6 @@ def _link_options(items) -> dict:
 
 
 def print_summary(s: dict, out=sys.stdout) -> None:
-    from gaitcast.online.steal_attribution import steal_note
-
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
 
@@ -98,13 +102,6 @@ def print_summary(s: dict, out=sys.stdout) -> None:
 
 
 def run(args) -> int:
-    import gaitcast  # noqa: F401  (ORT telemetry off before onnxruntime)
-    from gaitcast.online.report import write_report
-    from gaitcast.online.session import OnlineSession
-    from gaitcast.online.sinks import TargetSink
-    from gaitcast.online.sources import open_source
-    from gaitcast.runtime import Runtime
-
     rt = Runtime(args.bundle)
     source = open_source(args.source, lsl_config=args.lsl_config)
     log = args.log or time.strftime("runs/session-%Y%m%d-%H%M%S")
@@ -116,7 +113,7 @@ def run(args) -> int:
         if spec == "can:virtual" or spec.startswith("can:virtual:"):
             # python-can's virtual bus lives inside one process: nothing outside this one could
             # answer on it, so the simulated actuator runs here, on a thread.
-            from gaitcast.apps.simulator import InProcessCanSimulator
+            from gaitcast.apps.simulator import InProcessCanSimulator  # deferred: the simulator, for can:virtual only
 
             sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
             spec = sim.sink_spec
@@ -136,8 +133,6 @@ def run(args) -> int:
                                 progress=None if args.quiet else (lambda line: print(line, flush=True)),
                                 meta={"command": " ".join(sys.argv)})
         if args.keep_cpus_awake:
-            from gaitcast.online.keep_awake import KeepAwake
-
             awake = KeepAwake().start()
         print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "
               f"{args.sink}; log {log}", flush=True)

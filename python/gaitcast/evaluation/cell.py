@@ -15,22 +15,24 @@ import numpy as np
 from gaitcast.data.labels import gait_labels
 from gaitcast.data.windows import WindowSpec, window_starts
 from gaitcast.errors import DataError
-from gaitcast.evaluation import metrics, protocols
+from gaitcast import metrics
+from gaitcast.evaluation import protocols
 from gaitcast.evaluation.models import FitTask, resolve, uses_mask
+from gaitcast.data import load_dataset
+from gaitcast.data.masks import subject_mask
+import hashlib
 
 EXTREMA_FRACTION = 0.05  # "near a peak/valley": within 5 % of the cycle's duration of it
 
 _DATA_CACHE: dict = {}
 
 
-def load(path: str, fmt: str | None):
+def load(path: str, fmt: str | None, options: dict | None = None):
     """The dataset at `path`, loaded once per process."""
-    key = (str(path), fmt)
+    key = (str(path), fmt, tuple(sorted((options or {}).items())))
     if key not in _DATA_CACHE:
-        from gaitcast.data import load_dataset
-
         _DATA_CACHE.clear()  # one dataset per worker at a time: bounded memory
-        _DATA_CACHE[key] = load_dataset(path, format=fmt)
+        _DATA_CACHE[key] = load_dataset(path, format=fmt, **(options or {}))
     return _DATA_CACHE[key]
 
 
@@ -52,8 +54,6 @@ def split_of(ds, u: dict) -> protocols.Split:
 def target_mask(split: protocols.Split, threshold: str):
     """The target's principal activation mask and where it came from. With calibration data it is
     the target's own; without (k = 0) it is the average of the training subjects' masks."""
-    from gaitcast.data.masks import subject_mask
-
     if split.calib:
         try:
             return subject_mask(split.calib, threshold), "calibration"
@@ -145,8 +145,6 @@ def score(pred: dict) -> dict:
 def state_digest(fitted, mask) -> str | None:
     """SHA-256 of everything the model learnt (its `state()`) and the mask it was given: two runs
     with the same digest fitted the same thing (the leakage test compares them)."""
-    import hashlib
-
     state = getattr(fitted, "state", None)
     if state is None:
         return None
@@ -165,7 +163,7 @@ def execute(u: dict, work_dir: str | None = None) -> dict:
     t0 = time.perf_counter()
     logs: list[str] = []
     try:
-        ds = load(u["data"], u.get("format"))
+        ds = load(u["data"], u.get("format"), u.get("data_options"))
         split = split_of(ds, u)
         mask, source = (None, None)
         if uses_mask(u["model"], u["variant"]):

@@ -13,6 +13,10 @@ import argparse
 import time
 
 import numpy as np
+from gaitcast.data import load_dataset
+from gaitcast.training import pipeline as pl, steps as St
+from gaitcast.training.config import load_config
+from gaitcast.training.loop import fit
 
 
 def circular_error(p, t) -> np.ndarray:
@@ -20,20 +24,17 @@ def circular_error(p, t) -> np.ndarray:
 
 
 def curve(ds, test: str, max_windows: int, epochs: int, batch_size: int = 512, threads: int = 1) -> list[dict]:
-    import torch
+    import torch  # deferred: torch (train extra)
 
-    from gaitcast.training import pipeline as P
-    from gaitcast.training import steps as St
-    from gaitcast.training.config import load_config
 
     cfg = load_config(overrides={"data": {"max_windows": max_windows}, "timing": {"epochs": epochs, "patience": 0},
                                  "optim": {"batch_size": batch_size, "threads": threads}})
     torch.set_num_threads(threads)
     vf = float(cfg["data"]["val_fraction"])
     train = ds.select(subjects=[s for s in ds.subjects() if s != test])
-    tr, _ = P.dataset_windowset(train, cfg, "train", vf, max_windows)
-    va, _ = P.dataset_windowset(train, cfg, "val", vf, max_windows)
-    te, _ = P.dataset_windowset(ds.select(subjects=[test]), cfg, "all", 0.0, 100)
+    tr, _ = pl.dataset_windowset(train, cfg, "train", vf, max_windows)
+    va, _ = pl.dataset_windowset(train, cfg, "val", vf, max_windows)
+    te, _ = pl.dataset_windowset(ds.select(subjects=[test]), cfg, "all", 0.0, 100)
     per_epoch = len(St.epoch_batches(len(tr), batch_size, None, False))
     rows: list[dict] = []
     t0 = time.monotonic()
@@ -51,7 +52,6 @@ def curve(ds, test: str, max_windows: int, epochs: int, batch_size: int = 512, t
 
     torch.manual_seed(int(cfg["optim"]["seed"]))
     model = St.TimingPredictor(tr.channels, tr.length)
-    from gaitcast.training.loop import fit
 
     fit(model, St.step_spec(cfg, "timing"), lambda rng: St.epoch_batches(len(tr), batch_size, rng),
         St._TimingBatcher(tr), val, St.timing_loss, progress=False)
@@ -67,7 +67,6 @@ def main(argv=None) -> int:
     ap.add_argument("--batch-size", type=int, default=512)
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
-    from gaitcast.data import load_dataset
 
     rows = curve(load_dataset(a.data), a.test, a.max_windows, a.epochs, a.batch_size, a.threads)
     print(f"training windows {rows[0]['train_windows']}, test windows {rows[0]['test_windows']}, "
