@@ -172,14 +172,9 @@ class MitActuator {
                               static_cast<unsigned>(s.size()), motor_pos(), now_us))
       return std::nullopt;
     ++commands_;
-    gc_mit_reply_t rep;
-    rep.p = motor_pos() - motor_.zero_offset_rad;
-    rep.v = gear_ * knee_.velocity_dps * 0.017453292519943295;
-    rep.t = last_torque_;
-    rep.temperature_c = knee_.temperature_c;
-    rep.error = knee_.temperature_c > 80.0f ? 1 : 0;  // motor over-temperature
     uint8_t out[8];
-    unsigned n = gc_mit_pack_reply(profile_, &motor_.range, motor_.motor_id, &rep, long_, out);
+    unsigned n = gc_mit_motor_reply(&motor_, motor_pos(), gear_ * knee_.velocity_dps * 0.017453292519943295,
+                                    last_torque_, knee_.temperature_c, 80.0, long_, out);
     return py::bytes(reinterpret_cast<const char*>(out), n);
   }
   void advance(uint32_t now_us) {
@@ -222,6 +217,16 @@ PYBIND11_MODULE(_firmware, m) {
       .def_property_readonly("faults", [](const UartDevice& d) { return d.fw_.faults; })
       .def_property_readonly("setpoint_deg", [](const UartDevice& d) { return d.fw_.setpoint_deg; })
       .def_property_readonly("watchdog_ms", [](const UartDevice& d) { return d.fw_.config.watchdog_ms; })
+      .def_property_readonly("config", [](const UartDevice& d) {
+        py::dict c;
+        c["watchdog_ms"] = d.fw_.config.watchdog_ms;
+        c["min_angle_deg"] = d.fw_.config.min_angle_cdeg / 100.0;
+        c["max_angle_deg"] = d.fw_.config.max_angle_cdeg / 100.0;
+        c["max_rate_dps"] = d.fw_.config.max_rate_cdps / 100.0;
+        return c;
+      })
+      .def_property_readonly("target_deg", [](const UartDevice& d) { return d.fw_.target_deg; })
+      .def_property_readonly("sensor_faults", [](const UartDevice& d) { return d.fw_.sensor_faults; })
       .def_property_readonly("angle_deg", [](const UartDevice& d) { return d.knee_.angle_deg; })
       .def_property_readonly("velocity_dps", [](const UartDevice& d) { return d.knee_.velocity_dps; })
       .def_property_readonly("torque_nm", [](const UartDevice& d) { return d.knee_.torque_nm; })
@@ -243,6 +248,10 @@ PYBIND11_MODULE(_firmware, m) {
       .def_property_readonly("motor_mode", [](const MitActuator& a) { return a.motor_.motor_mode; })
       .def_property_readonly("timeouts", [](const MitActuator& a) { return a.motor_.timeouts; })
       .def_property_readonly("timed_out", [](const MitActuator& a) { return a.motor_.timed_out; })
+      .def_property_readonly("timed_out_at_us", [](const MitActuator& a) { return a.motor_.timed_out_at_us; })
+      .def_property_readonly("last_cmd_us", [](const MitActuator& a) { return a.motor_.last_cmd_us; })
+      .def_property_readonly("timeout_us", [](const MitActuator& a) { return a.motor_.timeout_us; })
+      .def_property_readonly("encoder_fault", [](const MitActuator& a) { return a.motor_.encoder_fault; })
       .def_property_readonly("commands", [](const MitActuator& a) { return a.commands_; })
       .def_property_readonly("angle_deg", [](const MitActuator& a) { return a.knee_.angle_deg; })
       .def_property_readonly("velocity_dps", [](const MitActuator& a) { return a.knee_.velocity_dps; })

@@ -36,6 +36,8 @@ def register(sub) -> None:
     p.add_argument("--lsl-config", help="your own lsl_api.cfg instead of the loopback-only one")
     p.add_argument("--link-option", action="append", default=[], metavar="KEY=VALUE",
                    help="option for the link (e.g. profile=cubemars_v3, motor_id=2)")
+    p.add_argument("--zero", metavar="FILE",
+                   help="CAN: the zero file of gaitcast zero (offset_rad, gear ratio, motor id, profile)")
     p.add_argument("--margin-ms", type=float, default=5.0,
                    help="watchdog slack: how late a stride's last block may arrive before the loop "
                         "runs that cycle without it (default 5 ms; the loop wakes on the block "
@@ -94,6 +96,10 @@ def print_summary(s: dict, out=sys.stdout) -> None:
     if "host_steal_ms" in c:
         loop_cpu = f", {c['loop_cpu_steal_ms']:g} ms of it on the loop's CPU" if "loop_cpu_steal_ms" in c else ""
         print(f"  hypervisor steal during the session: {c['host_steal_ms']:g} ms{loop_cpu}", file=out)
+    from gaitcast.online.bus_summary import bus_line
+
+    if (line := bus_line(s)) is not None:
+        print(line, file=out)
     ev = {k[6:]: v for k, v in s["counters"].items() if k.startswith("event_")}
     if ev:
         print("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(ev.items())), file=out)
@@ -130,7 +136,12 @@ def _run(args, log: str) -> int:
             print(f"run: can:virtual is in-process only: the exoskeleton simulator runs on channel "
                   f"{sim.channel!r} in this process (its latency is not a separate device's; "
                   f"use can:slcan over a pty for that)", flush=True)
-        sink = TargetSink(spec, can_log=f"{log}/can.log", **_link_options(args.link_option))
+        opts = _link_options(args.link_option)
+        if args.zero:
+            from gaitcast.online.zero import read_zero
+
+            opts = {**read_zero(args.zero), **opts}
+        sink = TargetSink(spec, can_log=f"{log}/can.log", **opts)
         session = OnlineSession(rt, source, sink, log, duration_s=args.duration,
                                 margin_ms=args.margin_ms, device_log=device_log,
                                 realtime_priority=0 if args.no_realtime else 80,

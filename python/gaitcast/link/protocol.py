@@ -44,12 +44,14 @@ class DeviceFault(IntFlag):
     LINK_ERRORS = 1 << 3
     OVER_TEMPERATURE = 1 << 4
     TRACKING_ERROR = 1 << 5
+    SENSOR = 1 << 6  # a non-finite or implausible measurement: FAULT, zero torque
 
 
 IDLE, ACTIVE, SAFE, FAULT = DeviceState.IDLE, DeviceState.ACTIVE, DeviceState.SAFE, DeviceState.FAULT
 STATE_NAMES = {s.value: s.name for s in DeviceState}
 FAULT_WATCHDOG, FAULT_JOINT_CLAMP, FAULT_RATE_CLAMP = DeviceFault.WATCHDOG, DeviceFault.JOINT_CLAMP, DeviceFault.RATE_CLAMP
 FAULT_LINK, FAULT_OVER_TEMP, FAULT_TRACKING = DeviceFault.LINK_ERRORS, DeviceFault.OVER_TEMPERATURE, DeviceFault.TRACKING_ERROR
+FAULT_SENSOR = DeviceFault.SENSOR
 FAULT_NAMES = {f.value: f.name.lower() for f in DeviceFault}
 
 

@@ -14,7 +14,7 @@ from gaitcast.runtime import PredictionFlag
 
 # Clamp bits are routine (reported through counters); these are reported as events.
 REPORTED_FAULTS = DeviceFault.WATCHDOG | DeviceFault.LINK_ERRORS | DeviceFault.OVER_TEMPERATURE | \
-    DeviceFault.TRACKING_ERROR
+    DeviceFault.TRACKING_ERROR | DeviceFault.SENSOR
 
 
 class DeviceSupervisor:

@@ -29,6 +29,7 @@ import time
 import numpy as np
 
 from gaitcast import realtime
+from gaitcast.limits import Limits
 from gaitcast.clock import host_us
 from gaitcast.errors import ConfigError
 from gaitcast.online.device_log import merge_device_log, read_target_log
@@ -39,6 +40,7 @@ from gaitcast.online.policy import FaultPolicy
 from gaitcast.online.prediction_path import HoldPolicy, PredictionPath
 from gaitcast.online.session_log import SessionLogWriter
 from gaitcast.online.session_state import SessionShared
+from gaitcast.online.preflight import PreflightError, run_preflight
 from gaitcast.online.session_summary import progress_line, row_order, summarize
 from gaitcast.online.sources.base import check_against_bundle
 from gaitcast.online.steal_attribution import StealSampler
@@ -145,6 +147,12 @@ class OnlineSession:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 old_handlers[sig] = signal.signal(sig, self.request_stop)
+        try:
+            self._preflight()    # a stop requested meanwhile ends the session right after it
+        except BaseException:
+            for sig, h in old_handlers.items():
+                signal.signal(sig, h)
+            raise
         saved = self._reader_setup()
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(0.0005)   # the loop's sink waits for the GIL at most this long
@@ -264,6 +272,20 @@ class OnlineSession:
         for row in rest:
             self.counters["telemetry_missing"] += 1
             sh.finish(row)
+
+    def _preflight(self) -> None:
+        """Limits written and read back, the motor checked, the first angle inside the limits
+        (gaitcast.online.preflight); a failure refuses the session before anything is enabled."""
+        limits = Limits.from_manifest(self.rt.manifest["safety"])
+        try:
+            rep = run_preflight(self.shared.sink, limits)
+        except PreflightError as exc:
+            self.event("preflight_refused", error=str(exc))
+            with self.shared.log_lock:
+                self.log.close({"end_reason": "preflight refused", "error": str(exc)})
+            raise
+        self.log.meta["preflight"] = rep.as_dict()
+        self.event("preflight", **rep.as_dict())
 
     def summary(self, end_reason: str = "") -> dict:
         loop_stats = self._loop.stats() if self._loop is not None else {}

@@ -60,7 +60,19 @@ def summarize(sh, *, loop_stats: dict, sampler, horizon_ms: float, period_ms: fl
                     for k in ("gil_wait", "wake_late", "output") if k in loop_stats}},
         "threads": dict(threads),
         "counters": counters,
+        **({"bus": bus} if (bus := _bus_summary(sh)) else {}),
     }
+
+
+def _bus_summary(sh) -> dict | None:
+    """CAN: the bus state, its event counts and the re-enables after a safe state."""
+    try:
+        bus = sh.sink.bus_summary()
+    except Exception:  # a summary must not fail on a vanished link
+        return None
+    if bus is not None:
+        bus["reenables"] = max(0, int(sh.counters["enables"]) - 1)
+    return bus
 
 
 def progress_line(sh, now: int, t_first) -> str:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from gaitcast.clock import host_us, unwrap32
 from gaitcast.link import open_link
+from gaitcast.online.bus_summary import sink_bus_summary
 from gaitcast.online.can_log import log_bus_traffic
 from gaitcast.online.errors import SinkError
 
@@ -118,6 +119,13 @@ class TargetSink:
             lat = st.latency_percentiles_ms()
         out.update({f"latency_{k}_ms": v for k, v in lat.items() if v is not None})
         return out
+
+    def bus_summary(self) -> dict | None:
+        """CAN: the bus state, its event counts and transitions (gaitcast.online.bus_summary)."""
+        if self.link is None or not self.is_can:
+            return None
+        with self._lock:
+            return sink_bus_summary(self.link)
 
     def close(self) -> None:
         with self._lock:
