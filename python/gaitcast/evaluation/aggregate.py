@@ -94,7 +94,10 @@ def build(units: list[dict], store: Store, header: dict) -> tuple[dict, list[dic
 
 def _paired(cells: list[dict], reference: str | None) -> None:
     """Each cell's Wilcoxon test against the reference model at the same target trials and seed."""
-    refs = {(c["target_trials"], c["seed"]): c for c in cells if c["model"] == reference}
+    refs = {}
+    for c in cells:  # with several variants of the reference model, the first one listed is the reference
+        if c["model"] == reference:
+            refs.setdefault((c["target_trials"], c["seed"]), c)
     for c in cells:
         r = refs.get((c["target_trials"], c["seed"]))
         if r is None or r is c:

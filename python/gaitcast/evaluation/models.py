@@ -23,7 +23,9 @@ from gaitcast.data.recording import Recording
 from gaitcast.errors import ConfigError
 
 TORCH_MODELS = ("proposed", "baseline", "lstm", "tcn", "transformer", "timesnet", "adabn")
-BUILTIN = {"mean": "gaitcast.evaluation.ridge:fit_mean", "ridge": "gaitcast.evaluation.ridge:fit_ridge"}
+BUILTIN = {"mean": "gaitcast.evaluation.ridge:fit_mean", "ridge": "gaitcast.evaluation.ridge:fit_ridge",
+           "oracle": "gaitcast.evaluation.oracle_model:fit"}
+ORACLE_VARIANTS = ("DT_I", "DT_W", "MEMD_I", "MEMD_W")  # Table VIII (gaitcast.training.oracle)
 VARIANT_LETTERS = "ABCR"
 
 
@@ -65,7 +67,13 @@ def resolve(name: str) -> Callable[[FitTask], Fitted]:
 def normalise_variant(model: str, variant) -> str:
     """Variants are subsets of the switches A, B, C (the paper's) and R (gaitcast's reconstructed-angle
     loss, needs A) written in order ("ABC", "AC", "ABCR", ...; "none" for none); only the proposed
-    model has them, every other model is "-"."""
+    model has them, and `oracle` its Table VIII variants (DT_I, DT_W, MEMD_I, MEMD_W); every other
+    model is "-"."""
+    if model == "oracle":
+        v = str(variant if variant is not None else "").strip().upper()
+        if v not in ORACLE_VARIANTS:
+            raise ConfigError(f"oracle variant {variant!r}: use one of {', '.join(ORACLE_VARIANTS)}")
+        return v
     if model != "proposed":
         return "-"
     v = str(variant if variant is not None else "ABC").strip().upper()

@@ -54,6 +54,8 @@ def stat(cell: dict, name: str) -> dict:
 
 
 def label(cell: dict) -> str:
+    if cell["model"] == "oracle":
+        return f"oracle {cell['variant']}"
     if cell["model"] != "proposed":
         return cell["model"]
     t = "" if cell["threshold"] == "-" else f", {cell['threshold']}"
@@ -350,6 +352,11 @@ def sections(v: View, store=None, fig_dir: Path | None = None) -> list[tuple[str
     out.append((f"Table VI analogue: activation thresholds (proposed {v.main_variant}, k = {kt})", table_thresholds(v, kt)))
     out.append((f"Table VII analogue: decoupled components (k = {k})", table_components(v, k)))
     out.append((f"Errors near peaks and valleys (k = {k})", table_extrema(v, k)))
+    from gaitcast.evaluation.table8 import has_oracle, oracle_ks, table_oracle
+
+    if has_oracle(v):
+        for kk in oracle_ks(v):
+            out.append((f"Table VIII analogue: the mask's upper limits, true timing (k = {kk})", table_oracle(v, kk)))
     if store is not None and fig_dir is not None:
         figs = [fig_curves(v, store, k, fig_dir / "fig7_curves.png"),
                 fig_subject_bars(v, k, fig_dir / "per_subject_rmse.png"),
