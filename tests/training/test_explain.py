@@ -136,3 +136,44 @@ def test_gaitcast_explain_writes_figures_csv_and_markdown(trained, tiny_dataset,
     assert summ["twin_vs_predict_max_abs_diff_deg"] < 1e-3
     assert main(["explain", "--run", str(out), "--data", str(ds_dir), "--recording", "S99",
                  "--out", str(tmp_path / "ex2")]) == 2
+
+
+def test_rules_match_captum_where_captum_applies():
+    """captum's DeepLift handles nn.Module nonlinearities; on modules it can see (a head of Linear +
+    LeakyReLU, and conv -> nn.MaxPool1d -> LeakyReLU with a ConvPool's weights) it gives the same
+    attributions as gaitcast's twin rules."""
+    captum_attr = pytest.importorskip("captum.attr", reason="captum is a test dependency (requirements-dev.txt)")
+    import torch.nn as nn
+
+    from gaitcast.training.models.layers import ConvPool, mlp
+
+    torch.manual_seed(0)
+    head = mlp(40, (20, 10), 1).double().eval()
+    h, h0 = torch.randn(6, 40, dtype=torch.float64), 0.3 * torch.randn(6, 40, dtype=torch.float64)
+    ref = captum_attr.DeepLift(head).attribute(h, baselines=h0, target=0)
+    z = torch.cat([h, h0]).requires_grad_(True)
+    (g,) = torch.autograd.grad(deeplift._mlp(head, z)[:6, 0].sum(), z)
+    np.testing.assert_allclose(((h - h0) * g[:6]).numpy(), ref.detach().numpy(), rtol=1e-9, atol=1e-12)
+
+    block = ConvPool(2, 4, 5, 5, 0.2).double()
+
+    class Plain(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.conv = nn.Conv1d(2, 4, 5).double()
+            self.pool = nn.MaxPool1d(5)
+            self.act = nn.LeakyReLU(0.2)
+            with torch.no_grad():
+                self.conv.weight.copy_(block.weight)
+                self.conv.bias.copy_(block.bias)
+
+        def forward(self, x):
+            return self.act(self.pool(self.conv(x))).sum(dim=(1, 2))[:, None]
+
+    x, x0 = torch.randn(3, 2, 64, dtype=torch.float64), 0.2 * torch.randn(3, 2, 64, dtype=torch.float64)
+    ref = captum_attr.DeepLift(Plain()).attribute(x, baselines=x0, target=0)
+    z = torch.cat([x, x0]).requires_grad_(True)
+    (g,) = torch.autograd.grad(deeplift._conv_pool(block, z)[:3].sum(), z)
+    ours = ((x - x0) * g[:3]).numpy()
+    np.testing.assert_allclose(ours.sum(axis=(1, 2)), ref.detach().numpy().sum(axis=(1, 2)), rtol=1e-8)
+    np.testing.assert_allclose(ours, ref.detach().numpy(), rtol=1e-6, atol=1e-9)

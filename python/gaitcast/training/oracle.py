@@ -52,9 +52,15 @@ def true_phases(labels, idx) -> np.ndarray:
     return ph
 
 
-def subject_memd_masks(items, fs: float, bins: int, cache: Path | None = None) -> dict:
-    """Per-subject MEMD masks from prepared recordings (cycles pooled). The decomposition of one
-    recording depends on that recording alone, so it may be cached by content (`cache`)."""
+MEMD_SECONDS = 20.0  # of each recording decomposed for its MEMD mask (about 15-20 gait cycles)
+
+
+def subject_memd_masks(items, fs: float, bins: int, cache: Path | None = None,
+                       seconds: float = MEMD_SECONDS) -> dict:
+    """Per-subject MEMD masks from prepared recordings (cycles pooled): the first `seconds` of each
+    recording are decomposed (the cycles inside them binned), which bounds MEMD's cost on long
+    recordings; a subject's mask still pools every recording. The decomposition of one recording
+    depends on that recording alone, so it may be cached by content (`cache`)."""
     import hashlib
 
     from gaitcast.data.memd import mask_from_cycle_bins, memd_cycle_bins
@@ -63,16 +69,21 @@ def subject_memd_masks(items, fs: float, bins: int, cache: Path | None = None) -
     for it in items:
         if it.labels is None or it.labels.n_cycles == 0:
             continue
+        n = min(it.rectified.shape[0], int(round(seconds * fs))) if seconds else it.rectified.shape[0]
+        cyc = it.labels.cycles[it.labels.cycles[:, 1] <= n]
+        if cyc.shape[0] == 0:           # no complete cycle in the first seconds: take the whole recording
+            n, cyc = it.rectified.shape[0], it.labels.cycles
+        rect = it.rectified[:n]
         per = None
         if cache is not None:
-            h = hashlib.sha256(np.ascontiguousarray(it.rectified).tobytes())
-            h.update(np.ascontiguousarray(it.labels.cycles).tobytes())
+            h = hashlib.sha256(np.ascontiguousarray(rect).tobytes())
+            h.update(np.ascontiguousarray(cyc).tobytes())
             h.update(f"{fs}|{bins}".encode())
             f = cache / f"{h.hexdigest()[:20]}.npy"
             if f.is_file():
                 per = np.load(f)
         if per is None:
-            per = memd_cycle_bins(it.rectified, fs, it.labels.cycles, bins)
+            per = memd_cycle_bins(rect, fs, cyc, bins)
             if cache is not None:
                 cache.mkdir(parents=True, exist_ok=True)
                 tmp = f.with_suffix(".tmp.npy")
