@@ -15,17 +15,18 @@ from gaitcast.training.run import split_target, train_pipeline  # noqa: E402
 
 
 def one_informative_channel(ds, keep: int, seed: int = 0):
-    """The dataset with every channel but `keep` replaced by EMG of the same recording shifted by a
-    random, non-gait-locked offset and time-reversed: same amplitude statistics, no information on
-    this recording's angle."""
+    """Recordings whose EMG is white noise in every channel, and in channel `keep` white noise
+    modulated by the knee angle 50 ms later (the prediction horizon): only that channel carries
+    information on the angle."""
+    from gaitcast.data.labels import angle_on_emg_timeline
+
     rng = np.random.default_rng(seed)
     out = []
     for r in ds:
-        emg = r.emg.copy()
-        n = emg.shape[0]
-        for c in range(emg.shape[1]):
-            if c != keep:
-                emg[:, c] = np.roll(r.emg[::-1, c], int(rng.integers(n // 4, 3 * n // 4)))
+        a = angle_on_emg_timeline(r)
+        a = np.roll(np.where(np.isfinite(a), a, np.nanmean(a)), -50)
+        emg = rng.standard_normal(r.emg.shape) * 0.05
+        emg[:, keep] *= (a - a.min()) / (a.max() - a.min()) + 0.1
         out.append(Recording(emg, r.emg_fs, r.angle, r.angle_fs, r.channels, r.subject, r.trial, r.speed_kmh,
                              dict(r.meta)))
     return out
@@ -100,16 +101,17 @@ def test_the_one_informative_channel_gets_the_largest_share(tiny_config):
         ds = generate(subjects=3, speeds=(3.0,), trials=1, duration_s=14, channels=("RF", "BF", "VL"),
                       emg_fs=1000.0, angle_fs=100.0, seed=0)
     recs = one_informative_channel(list(ds), keep=1)
-    cfg = tiny_config(model={"variant": "A"}, main={"epochs": 6}, data={"max_windows": 96})
+    cfg = tiny_config(model={"name": "stcnn"}, main={"epochs": 6}, data={"max_windows": 96})
     train = [r for r in recs if r.subject != "S03"]
     run = train_pipeline(train, [], cfg, progress=False)
+    assert run.steps["main"]["best_val"] < 0.5           # it learnt the angle (normalised MSE)
     from gaitcast.training.explain.explain import _windows
 
     test = [r for r in recs if r.subject == "S03"][0]
     x, _, _, _ = _windows(run, test, 120)
     c, _, _ = deeplift.attribute(deeplift.prepare(run.model), x, np.zeros(x.shape[1:]))
     s = shares.shares(shares.channel_totals(c))
-    assert int(np.argmax(s)) == 1, s
+    assert int(np.argmax(s)) == 1 and s[1] > 0.4, s     # measured: 0.26, 0.51, 0.22
 
 
 def test_gaitcast_explain_writes_figures_csv_and_markdown(trained, tiny_dataset, tmp_path):

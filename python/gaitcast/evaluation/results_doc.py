@@ -2,11 +2,13 @@
 
     python -m gaitcast.evaluation.results_doc experiments/results.toml --out docs/results.md
 
-The TOML lists the runs (`[[run]]` with title, exp, commands, `diagnostics = true` for the
+The TOML lists the runs (`[[run]]` with title, exp, commands, optional `sections` (title prefixes
+of the report's tables to keep), `diagnostics = true` for the
 convergence and timing-predictor tables of gaitcast.evaluation.diagnostics on `timing_units`
 units, and an optional findings file of hand-written prose that quotes no number). For each run the document gets the exact commands, the
 report's tables, an automatic list of where the proposed model does not win, and the figures
-(copied next to the document).
+(copied next to the document). `[[explain]]` entries (title, dir, commands, findings) add a
+`gaitcast explain` output folder: its shares table and Figs. 10/11.
 """
 from __future__ import annotations
 
@@ -81,8 +83,10 @@ def render(doc: dict, base: Path, out: Path) -> str:
         if run.get("findings"):
             lines += ["", (base / run["findings"]).read_text().strip()]
         slug = f"run{i + 1}"
+        only = tuple(run.get("sections", ()))   # title prefixes to keep (all when empty)
         for title, md in sections(v):
-            lines += ["", f"### {title}", "", md]
+            if not only or title.startswith(only):
+                lines += ["", f"### {title}", "", md]
         figs = []
         for name in ("fig7_curves.png", "per_subject_rmse.png", "ablation_vs_k.png"):
             src = exp / name
@@ -93,7 +97,47 @@ def render(doc: dict, base: Path, out: Path) -> str:
         if figs:
             lines += ["", "### Figures", "", "\n\n".join(figs)]
         lines.append("")
+    for i, ex in enumerate(doc.get("explain", [])):
+        lines += explain_section(ex, base, fig_dir, f"explain{i + 1}")
     return "\n".join(lines) + "\n"
+
+
+def explain_section(ex: dict, base: Path, fig_dir: Path, slug: str) -> list[str]:
+    """A `gaitcast explain` output folder (explain.json + figures) as a section: commands, the
+    shares table, the figures (copied next to the document) and the findings file."""
+    import json
+
+    d = (base / ex["dir"]).resolve() if not Path(ex["dir"]).is_absolute() else Path(ex["dir"])
+    p = d / "explain.json"
+    if not p.exists():
+        raise ConfigError(f"{p} not found; run the explain section's commands first")
+    s = json.loads(p.read_text())
+    lines = [f"## {ex['title']}", "", "Commands (from the repository root):", "", "```"]
+    lines += list(ex.get("commands", [])) + ["```", ""]
+    lines += [f"- run: model {s['model']}, variant {s['variant']}, activation filter {'on' if s['filter'] else 'off'}",
+              f"- recording(s): {', '.join(s['recordings'])}; {s['windows']} windows ({s['stance_windows']} "
+              f"predicting a stance sample, {s['swing_windows']} a swing sample)",
+              "- reference input: the all-zero z-scored window (every channel at its calibration mean)",
+              f"- summation-to-delta: max |sum of contributions - (f(x) - f(reference))| = "
+              f"{s['completeness_max_abs_error_deg']:.1e} deg", ""]
+    chans = list(next(iter(s["shares"].values())))
+    lines += ["Share of the total absolute DeepLIFT contribution per muscle (Fig. 11 analogue):", "",
+              "| filter | phase | " + " | ".join(chans) + " | largest |", "|---|---|" + "---|" * (len(chans) + 1)]
+    for key, v in s["shares"].items():
+        filt, ph = key.split("/")
+        top = max(v, key=v.get)
+        lines.append(f"| {filt} | {ph} | " + " | ".join(f"{v[c]:.3f}" for c in chans) + f" | {top} |")
+    figs = []
+    for name in ("fig11_shares.png", "fig10_stance.png", "fig10_swing.png"):
+        if (d / name).exists():
+            fig_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(d / name, fig_dir / f"{slug}_{name}")
+            figs.append(f"![{name}](results/{slug}_{name})")
+    if ex.get("findings"):
+        lines += ["", (base / ex["findings"]).read_text().strip()]
+    if figs:
+        lines += ["", "\n\n".join(figs)]
+    return lines + [""]
 
 
 def main(argv=None) -> int:

@@ -48,11 +48,14 @@ def _phase_of(labels, idx):
 
 
 def channel_totals(contrib) -> np.ndarray:
-    """(N, C) absolute contribution of each channel per window, summed over time."""
+    """(N, C) absolute contribution of each channel to each window's prediction: |sum over the
+    window's samples| (by summation-to-delta, a channel's contribution is the sum of its samples').
+    Summing per-sample absolute values instead would count sample-level fluctuations whose
+    contributions cancel, and favours noisy channels the prediction does not depend on."""
     c = np.asarray(contrib)
     if c.ndim != 3:
         raise DataError(f"contributions must be (N, C, L), got shape {c.shape}")
-    return np.abs(c).sum(axis=2)
+    return np.abs(c.sum(axis=2))
 
 
 def shares(totals, select=None) -> np.ndarray:
