@@ -160,11 +160,11 @@ def test_rules_match_captum_where_captum_applies():
     block = ConvPool(2, 4, 5, 5, 0.2).double()
 
     class Plain(nn.Module):
-        def __init__(self):
+        def __init__(self, act: bool):
             super().__init__()
             self.conv = nn.Conv1d(2, 4, 5).double()
             self.pool = nn.MaxPool1d(5)
-            self.act = nn.LeakyReLU(0.2)
+            self.act = nn.LeakyReLU(0.2) if act else nn.Identity()
             with torch.no_grad():
                 self.conv.weight.copy_(block.weight)
                 self.conv.bias.copy_(block.bias)
@@ -173,9 +173,16 @@ def test_rules_match_captum_where_captum_applies():
             return self.act(self.pool(self.conv(x))).sum(dim=(1, 2))[:, None]
 
     x, x0 = torch.randn(3, 2, 64, dtype=torch.float64), 0.2 * torch.randn(3, 2, 64, dtype=torch.float64)
-    ref = captum_attr.DeepLift(Plain()).attribute(x, baselines=x0, target=0)
     z = torch.cat([x, x0]).requires_grad_(True)
+    # the max-pool rule alone: conv -> nn.MaxPool1d, ours (the ConvPool twin without its LeakyReLU) = captum's
+    pool_only = ConvPool(2, 4, 5, 5, None).double()
+    pool_only.load_state_dict(block.state_dict())
+    ref = captum_attr.DeepLift(Plain(False)).attribute(x, baselines=x0, target=0).detach().numpy()
+    (g,) = torch.autograd.grad(deeplift._conv_pool(pool_only, z)[:3].sum(), z)
+    np.testing.assert_allclose(((x - x0) * g[:3]).numpy(), ref, rtol=1e-6, atol=1e-9)
+    # with the LeakyReLU: ours sums to the output difference; captum's does not (its rescale of the
+    # activation after the pool loses part of the difference: measured 1-8 % here)
     (g,) = torch.autograd.grad(deeplift._conv_pool(block, z)[:3].sum(), z)
-    ours = ((x - x0) * g[:3]).numpy()
-    np.testing.assert_allclose(ours.sum(axis=(1, 2)), ref.detach().numpy().sum(axis=(1, 2)), rtol=1e-8)
-    np.testing.assert_allclose(ours, ref.detach().numpy(), rtol=1e-6, atol=1e-9)
+    with torch.no_grad():
+        delta = (Plain(True)(x) - Plain(True)(x0))[:, 0].numpy()
+    np.testing.assert_allclose(((x - x0) * g[:3]).numpy().sum(axis=(1, 2)), delta, rtol=1e-10)
