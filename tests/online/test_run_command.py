@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from session_fixtures import BUNDLE, bundle_recording, need_runtime, save_recording
-from gaitcast.online.clock import WRAP, now_us
+from gaitcast.clock import WRAP, host_us
 from gaitcast.online.session_log import load_session
 
 
@@ -24,7 +24,7 @@ def test_sigterm_then_restart(tmp_path):
     need_runtime()
     from gaitcast.link import open_link
     from gaitcast.online.device_log import read_target_log
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
 
     data = save_recording(bundle_recording(repeats=2), tmp_path / "data")
     sim = SimulatorProcess(tmp_path / "sim", SimOptions(link="uart"))
@@ -47,7 +47,7 @@ def test_sigterm_then_restart(tmp_path):
         assert link.get_status().state == 0
         link.close()
 
-        t_restart = now_us()
+        t_restart = host_us()
         p = _gaitcast("run", *common, "--log", str(tmp_path / "s2"), "--duration", "1.5")
         out, err = p.communicate(timeout=60)
         assert p.returncode == 0, err
@@ -66,7 +66,7 @@ def test_sigterm_then_restart(tmp_path):
 
 def test_run_over_can_writes_the_candump_log_and_report(tmp_path):
     need_runtime()
-    from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
 
     data = save_recording(bundle_recording(), tmp_path / "data")
     sim = SimulatorProcess(tmp_path / "sim", SimOptions(link="can"))

@@ -1,5 +1,6 @@
 """`gaitcast explain --run RUN --data DATA [--recording S/T] --out DIR`: DeepLIFT attributions."""
 from __future__ import annotations
+from gaitcast.errors import ConfigError
 
 
 def register(sub) -> None:
@@ -20,12 +21,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.errors import ConfigError
 
     if args.max_windows < 1:
         raise ConfigError(f"--max-windows must be >= 1, got {args.max_windows}")
     try:
-        from gaitcast.training.explain.explain import explain
+        from gaitcast.training.explain.explain import explain  # deferred: torch (train extra)
     except ImportError as exc:
         raise ConfigError(f"gaitcast explain needs the train extra (torch): {exc}") from exc
     explain(args.run, args.data, args.out, args.recording, args.max_windows, args.format)

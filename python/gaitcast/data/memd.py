@@ -43,7 +43,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_banded
+from scipy.signal import resample_poly
+from scipy.sparse import csr_matrix
+from scipy.special import ndtri
 
+from gaitcast.data.labels import gait_labels
+from gaitcast.data.masks import cycle_bins, rectified as rectify
 from gaitcast.errors import ConfigError, DataError
 
 _PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97)
@@ -72,7 +78,6 @@ def hammersley(k: int, dim: int) -> np.ndarray:
 
 def sphere_directions(k: int, n: int) -> np.ndarray:
     """(k, n) unit vectors, evenly spread over the sphere S^(n-1) (see the module docstring)."""
-    from scipy.special import ndtri  # the inverse normal CDF (scipy.stats is slow to import)
 
     if n < 1 or k < 2:
         raise ConfigError(f"need n >= 1 channels and k >= 2 directions, got n={n}, k={k}")
@@ -128,8 +133,6 @@ def _envelope_sum(knots: list, h: np.ndarray, dirs: np.ndarray, t_end: int):
     All blocks are solved as one banded (tridiagonal, block-diagonal) system, and since a spline is
     linear in its knot values and second derivatives, the sum over blocks is one sparse (T, 2N)
     matrix product: no (K, T, n) array of single envelopes is ever formed."""
-    from scipy.linalg import solve_banded
-    from scipy.sparse import csr_matrix
 
     sizes = np.array([k[0].size for k in knots])
     off = np.concatenate([[0], np.cumsum(sizes)])
@@ -281,7 +284,6 @@ MASK_FS = 25.0  # Hz: the rectified EMG is low-passed and resampled to this rate
 def envelope_signal(rectified: np.ndarray, fs: float, target_fs: float = MASK_FS):
     """The rectified EMG (n, C) low-passed and resampled to ~target_fs (polyphase, anti-aliased):
     the activation content is far below 12 Hz, and MEMD's cost grows with the length."""
-    from scipy.signal import resample_poly
 
     r = np.asarray(rectified, np.float64)
     down = max(1, int(round(fs / target_fs)))
@@ -343,7 +345,6 @@ def scale_unit(per_cycle_mean: np.ndarray) -> np.ndarray:
 
 def memd_cycle_bins(rectified, fs: float, cycles, bins: int = 100, which="stride", **memd_kw):
     """(K, bins, C) per-cycle phase-binned MEMD component (unscaled), for pooling over recordings."""
-    from gaitcast.data.masks import cycle_bins
 
     comp = memd_activation(rectified, fs, cycles, which, **memd_kw)[0]
     return cycle_bins(comp, cycles, bins)
@@ -360,8 +361,6 @@ def mask_from_cycle_bins(parts) -> np.ndarray:
 def subject_memd_mask(recordings, bins: int = 100, which="stride", design=None, **memd_kw) -> np.ndarray:
     """The MEMD mask (bins, C) of one subject from all its recordings (cycles pooled), as
     masks.subject_mask does for the double-threshold mask."""
-    from gaitcast.data.labels import gait_labels
-    from gaitcast.data.masks import rectified as rectify
 
     parts = []
     for rec in recordings:

@@ -7,7 +7,7 @@ window start samples the evaluator scores (windows with a valid label); predict 
 per start: {"angle": (N,)} in degrees, plus "pattern", "mu", "sigma" for decoupled models.
 
 Names: the built-in `mean` and `ridge` (gaitcast.evaluation.ridge), the torch models of
-gaitcast.training (`TORCH_MODELS`, adapter in gaitcast.evaluation.torch_models), or "module:function"
+gaitcast.training (`TORCH_MODELS`, adapter in gaitcast.training.evaluation_models), or "module:function"
 for a lab's own model.
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ from gaitcast.errors import ConfigError
 
 TORCH_MODELS = ("proposed", "baseline", "lstm", "tcn", "transformer", "timesnet", "adabn")
 BUILTIN = {"mean": "gaitcast.evaluation.ridge:fit_mean", "ridge": "gaitcast.evaluation.ridge:fit_ridge",
-           "oracle": "gaitcast.evaluation.oracle_model:fit"}
+           "oracle": "gaitcast.training.oracle:fit"}
 ORACLE_VARIANTS = ("DT_I", "DT_W", "MEMD_I", "MEMD_W")  # Table VIII (gaitcast.training.oracle)
 VARIANT_LETTERS = "ABCR"
 
@@ -50,7 +50,7 @@ def resolve(name: str) -> Callable[[FitTask], Fitted]:
     """The fit function of a model name (see the module docstring)."""
     target = BUILTIN.get(name)
     if target is None and name in TORCH_MODELS:
-        target = "gaitcast.evaluation.torch_models:fit"
+        target = "gaitcast.training.evaluation_models:fit"
     if target is None and ":" in name:
         target = name
     if target is None:

@@ -12,8 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitcast.evaluation import metrics
+from gaitcast import metrics
 from gaitcast.evaluation.protocols import _natural
+from gaitcast.evaluation.models import normalise_variant
+from gaitcast.evaluation import table8
+import json
 
 FIG7_SECONDS = 6.0
 
@@ -83,7 +86,6 @@ def table(headers, rows) -> str:
 # ---------------------------------------------------------------- choosing rows
 class View:
     """The collapsed cells of a run and the choices every table shares."""
-
     def __init__(self, results: dict):
         self.results = results
         self.cells = collapse(results)
@@ -95,7 +97,6 @@ class View:
         n_models = {k: len({c["model"] for c in self.cells if c["k"] == k}) for k in ks}
         self.k_main = max(ks, key=lambda k: (n_models[k], k)) if ks else 0
         variants = [v for v in (g.get("variants") or []) if v]
-        from gaitcast.evaluation.models import normalise_variant
 
         self.main_variant = normalise_variant("proposed", variants[0]) if variants else "ABC"
         thr = [str(t).lower() for t in (g.get("thresholds") or ["mean"])]
@@ -240,10 +241,10 @@ def table_extrema(v: View, k: int) -> str:
 
 # ---------------------------------------------------------------- figures
 def _plt():
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (figures only)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (figures only)
 
     return plt
 
@@ -281,8 +282,6 @@ def fig_curves(v: View, store, k: int, path: Path) -> str | None:
 
 
 def _unit_predictions(store, cell, subject):
-    import json
-
     for h in cell["units"]:
         try:
             cfg = json.loads((store.dir(h) / "config.json").read_text())
@@ -337,6 +336,26 @@ def fig_ablation(v: View, path: Path) -> str | None:
 
 
 # ---------------------------------------------------------------- the document
+def table_oracle(v, k: int) -> str:
+    """Rows: the proposed model (main variant) and proposed A (the network the oracle variants
+    share), then each oracle variant, with the Wilcoxon test against the proposed model."""
+    prop = v.find("proposed", k)
+    rows = []
+    for var in (v.main_variant, "A"):
+        c = v.find("proposed", k, variant=var)
+        if c is not None and (var == v.main_variant or c is not prop):
+            rows.append([label(c), metrics.fmt_mean_std(stat(c, "rmse")), metrics.fmt_mean_std(stat(c, "r2"), 3),
+                         _p(c, prop) if c is not prop else "ref.", "–", len(c["per_subject"])])
+    for var in table8.ORDER:
+        c = next((c for c in v.cells if c["model"] == "oracle" and c["variant"] == var and c["k"] == k), None)
+        if c is None:
+            continue
+        rows.append([f"oracle {var}", metrics.fmt_mean_std(stat(c, "rmse")), metrics.fmt_mean_std(stat(c, "r2"), 3),
+                     _p(c, prop), f"{table8.PAPER[var]:.2f}", len(c["per_subject"])])
+    return table(["model", "RMSE (deg)", "R2", f"p vs proposed {v.main_variant} (median ΔRMSE; wins)",
+                  "paper RMSE (deg)", "subjects"], rows)
+
+
 def sections(v: View, store=None, fig_dir: Path | None = None) -> list[tuple[str, str]]:
     """(title, markdown) of every table/figure; shared by report.md and docs/results.md."""
     k = v.k_main
@@ -352,10 +371,8 @@ def sections(v: View, store=None, fig_dir: Path | None = None) -> list[tuple[str
     out.append((f"Table VI analogue: activation thresholds (proposed {v.main_variant}, k = {kt})", table_thresholds(v, kt)))
     out.append((f"Table VII analogue: decoupled components (k = {k})", table_components(v, k)))
     out.append((f"Errors near peaks and valleys (k = {k})", table_extrema(v, k)))
-    from gaitcast.evaluation.table8 import has_oracle, oracle_ks, table_oracle
-
-    if has_oracle(v):
-        for kk in oracle_ks(v):
+    if table8.has_oracle(v):
+        for kk in table8.oracle_ks(v):
             out.append((f"Table VIII analogue: the mask's upper limits, true timing (k = {kk})", table_oracle(v, kk)))
     if store is not None and fig_dir is not None:
         figs = [fig_curves(v, store, k, fig_dir / "fig7_curves.png"),

@@ -16,12 +16,25 @@ cycle, extrapolated with that cycle's length (`true_phases`).
 """
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from gaitcast import dsp
+from gaitcast.data.labels import gait_labels
+from gaitcast.data.memd import mask_from_cycle_bins, memd_cycle_bins
+from gaitcast.data.windows import window_view
 from gaitcast.errors import ConfigError, DataError
+from gaitcast.training import pipeline as P
+from gaitcast.training.evaluation_models import training_config
+from gaitcast.training.loop import fit
+from gaitcast.training.masking import activation_filter, mask_slices
+from gaitcast.training.models.proposed import GaitModel
+from gaitcast.training.config import window_spec
+from gaitcast.training.run import _res
+from gaitcast.training.steps import Batcher, epoch_batches, main_loss, mean_loss, step_spec
 
 VARIANTS = ("DT_I", "DT_W", "MEMD_I", "MEMD_W")
 
@@ -61,9 +74,7 @@ def subject_memd_masks(items, fs: float, bins: int, cache: Path | None = None,
     recording are decomposed (the cycles inside them binned), which bounds MEMD's cost on long
     recordings; a subject's mask still pools every recording. The decomposition of one recording
     depends on that recording alone, so it may be cached by content (`cache`)."""
-    import hashlib
 
-    from gaitcast.data.memd import mask_from_cycle_bins, memd_cycle_bins
 
     parts: dict = {}
     for it in items:
@@ -98,13 +109,11 @@ class OracleBatcher:
     applied as the activation filter (W); targets as the proposed model's (G, mu, sigma)."""
 
     def __init__(self, ws, phases, masks_t, mode: str, scaler):
-        from gaitcast.training.steps import Batcher
 
         self.base = Batcher(ws, None, True, scaler)
         self.ws, self.phases, self.masks_t, self.mode = ws, phases, masks_t, mode
 
     def __call__(self, idx, rng=None) -> dict:
-        from gaitcast.training.masking import activation_filter, mask_slices
 
         idx = np.asarray(idx)
         b = self.base(idx, rng)
@@ -115,7 +124,6 @@ class OracleBatcher:
 
 
 def combine(x, sl, mode: str):
-    from gaitcast.training.masking import activation_filter
 
     return torch.cat([x, sl], dim=1) if mode == "I" else activation_filter(x, sl)
 
@@ -136,10 +144,6 @@ class OracleRun:
         self.mask, self.spec, self.fs, self.steps = mask, spec, fs, steps
 
     def predict(self, rec, starts) -> dict:
-        from gaitcast import dsp
-        from gaitcast.data.labels import gait_labels
-        from gaitcast.data.windows import window_view
-        from gaitcast.training.masking import mask_slices
 
         L = self.spec.samples(self.fs)[0]
         starts = np.asarray(starts, np.int64)
@@ -168,16 +172,11 @@ class OracleRun:
 def train_oracle(train_recordings, calib_recordings, cfg: dict, variant: str, out: Path | None = None,
                  log=None, cache: Path | None = None) -> OracleRun:
     """Steps 2-3 of an oracle variant (see the module docstring) on the given recordings."""
-    from gaitcast.training import pipeline as P
-    from gaitcast.training.loop import fit
-    from gaitcast.training.models.proposed import GaitModel
-    from gaitcast.training.run import _res, _spec
-    from gaitcast.training.steps import epoch_batches, main_loss, mean_loss, step_spec
 
     src, mode = parse_variant(variant)
     log = log or (lambda m: None)
     channels, fs = P.check_compatible(list(train_recordings) + list(calib_recordings))
-    spec = _spec(cfg)
+    spec = window_spec(cfg)
     L = spec.samples(fs)[0]
     d = cfg["data"]
     design = P.chain_design(cfg, fs)
@@ -240,3 +239,18 @@ def train_oracle(train_recordings, calib_recordings, cfg: dict, variant: str, ou
     model.eval()
     mean, std = stats[target] if target in stats else P.pooled_stats({s: stats[s] for s in train_subjects})
     return OracleRun(model, mode, design, mean, std, run_mask, spec, fs, steps)
+
+
+def fit(task):
+    """The grid's entry point for model `oracle` (gaitcast.evaluation.models): the unit's training
+    config is the proposed model's, variant A, with the grid's overrides and axes (as
+    evaluation_models builds it); MEMD decompositions are cached per recording content under
+    EXP/cache/memd, so a grid decomposes each recording once (no leakage: a decomposition depends on
+    that recording alone)."""
+
+    u = dict(task.config)
+    cfg = training_config({**u, "model": "proposed", "variant": "A"})
+    work = task.work_dir
+    cache = work.parents[2] / "cache" / "memd" if work is not None and len(work.parents) > 2 else None
+    return train_oracle(task.train, task.calib, cfg, u["variant"], out=work, log=task.log, cache=cache)
+

@@ -13,8 +13,17 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 
+from gaitcast import dsp
+from gaitcast.data import load_dataset
+from gaitcast.data.labels import gait_labels
+from gaitcast.data.windows import window_starts, window_view
 from gaitcast.errors import ConfigError, DataError
+from gaitcast.training.explain import deeplift, figures, shares
+from gaitcast.training.masking import mask_slices
+from gaitcast.training.pipeline import thin
+from gaitcast.training.run import load_run, predict
 
 
 def _recordings(ds, run, key):
@@ -33,10 +42,6 @@ def _recordings(ds, run, key):
 
 
 def _windows(run, rec, max_windows: int):
-    from gaitcast import dsp
-    from gaitcast.data.labels import gait_labels
-    from gaitcast.data.windows import window_starts, window_view
-    from gaitcast.training.pipeline import thin
 
     L, _, H = run.spec.samples(run.fs)
     lab = gait_labels(rec)
@@ -53,9 +58,7 @@ def _windows(run, rec, max_windows: int):
 def filter_weights(run, x, subject):
     """The activation filter's per-sample weights m / (RMS(m) + 1e-6) (N, C, L) for the windows x,
     the mask slices cut at the timing predictor's phases (as `predict` does), or None without C."""
-    import torch
 
-    from gaitcast.training.masking import mask_slices
 
     if not run.uses_filter or run.timing is None:
         return None
@@ -74,9 +77,6 @@ def filter_weights(run, x, subject):
 
 def explain(run_path, data, out, recording: str | None = None, max_windows: int = 300, fmt: str | None = None,
             log=print) -> dict:
-    from gaitcast.data import load_dataset
-    from gaitcast.training.explain import deeplift, figures, shares
-    from gaitcast.training.run import load_run
 
     run = load_run(run_path)
     if not deeplift.supports(run.model):
@@ -111,7 +111,6 @@ def explain(run_path, data, out, recording: str | None = None, max_windows: int 
             a1, f1, r1 = deeplift.attribute(m64, x, ref, w)
             worst = max(worst, float(np.max(np.abs(a1.sum(axis=(1, 2)) - (f1 - r1)))))
             tot["with"].append(shares.channel_totals(a1))
-        from gaitcast.training.run import predict
 
         p = predict(run, rec, starts)
         pred_diff = max(pred_diff, float(np.max(np.abs(p["angle"] - (f1 if w is not None else f0)))))

@@ -7,10 +7,10 @@ import numpy as np
 
 
 def _plt():
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (figures only)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (figures only)
 
     return plt
 
