@@ -59,3 +59,35 @@ def test_grid_names():
     assert callable(resolve("oracle"))
     with pytest.raises(ConfigError, match="oracle variant"):
         oracle.parse_variant("DT_X")
+
+
+def test_a_grid_with_the_oracle_reports_table_viii_and_results_doc_regenerates_its_part(tiny_dataset, tmp_path):
+    """The grid runs the oracle variants as units; report.md gets the Table VIII analogue with the paper's
+    figures; results_doc --part replaces only its marked block."""
+    from gaitcast.apps import results_doc
+    from gaitcast.data import save_dataset
+    from gaitcast.evaluation import grid
+    from gaitcast.evaluation.experiment import run_experiment
+
+    data = tmp_path / "data"
+    save_dataset(tiny_dataset, data)
+    spec = grid.make_spec(data=str(data), models=["mean", "oracle"], variants=["DT_W", "MEMD_I"],
+                          target_trials=[0], epochs=1, window_s=0.3, reference="mean",
+                          train={"data": {"max_windows": 24}, "optim": {"batch_size": 32},
+                                 "finetune": {"epochs": 1}})
+    res, summary = run_experiment(spec, tmp_path / "exp", backend="serial", quiet=True)
+    assert not summary.failed, summary.failed
+    cells = {(c["model"], c["variant"]) for c in res["cells"]}
+    assert {("oracle", "DT_W"), ("oracle", "MEMD_I"), ("mean", "-")} <= cells
+    assert list((tmp_path / "exp" / "cache" / "memd").glob("*.npy"))
+    report = (tmp_path / "exp" / "report.md").read_text()
+    assert "Table VIII analogue" in report and "2.79" in report and "oracle MEMD_I" in report
+    doc = tmp_path / "results.md"
+    doc.write_text("# kept\n\n<!-- part:t8 -->\nold\n<!-- /part:t8 -->\ntail kept\n")
+    toml = tmp_path / "r.toml"
+    toml.write_text(f'[[run]]\npart = "t8"\ntitle = "T8"\nexp = "{tmp_path / "exp"}"\nsections = ["Table VIII"]\n'
+                    f'[[run]]\ntitle = "other"\nexp = "{tmp_path / "missing"}"\n')
+    assert results_doc.main([str(toml), "--out", str(doc), "--part", "t8"]) == 0
+    text = doc.read_text()
+    assert text.startswith("# kept") and text.rstrip().endswith("tail kept") and "old" not in text
+    assert "## T8" in text and "Table VIII analogue" in text and "Table II analogue" not in text
