@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast import metrics
+from gaitcast.errors import ConfigError
 from gaitcast.evaluation.protocols import _natural
 from gaitcast.evaluation.models import normalise_variant
 from gaitcast.evaluation import table8
@@ -98,7 +99,13 @@ class View:
         self.k_main = max(ks, key=lambda k: (n_models[k], k)) if ks else 0
         variants = [v for v in (g.get("variants") or []) if v]
 
-        self.main_variant = normalise_variant("proposed", variants[0]) if variants else "ABC"
+        self.main_variant = "ABC"
+        for var in variants:  # the first variant that is the proposed model's (not e.g. an oracle's)
+            try:
+                self.main_variant = normalise_variant("proposed", var)
+                break
+            except ConfigError:
+                continue
         thr = [str(t).lower() for t in (g.get("thresholds") or ["mean"])]
         self.main_threshold = "mean" if "mean" in thr else thr[0]
         self.models = list(dict.fromkeys(c["model"] for c in self.cells))

@@ -29,7 +29,7 @@ from gaitcast.data.windows import window_view
 from gaitcast.errors import ConfigError, DataError
 from gaitcast.training import pipeline as P
 from gaitcast.training.evaluation_models import training_config
-from gaitcast.training.loop import fit
+from gaitcast.training.loop import fit as fit_step
 from gaitcast.training.masking import activation_filter, mask_slices
 from gaitcast.training.models.proposed import GaitModel
 from gaitcast.training.config import window_spec
@@ -214,7 +214,7 @@ def train_oracle(train_recordings, calib_recordings, cfg: dict, variant: str, ou
         tb = OracleBatcher(tws, _phases_of(tws, items), masks_t, mode, scaler)
         vb = OracleBatcher(vws, _phases_of(vws, items), masks_t, mode, scaler) if len(vws) else tb
         nv = len(vws) if len(vws) else min(len(tws), 1024)
-        res = fit(model, step_spec(cfg, name), lambda rng: epoch_batches(len(tws), bs, rng), tb,
+        res = fit_step(model, step_spec(cfg, name), lambda rng: epoch_batches(len(tws), bs, rng), tb,
                   lambda m: mean_loss(m, loss_fn, vb, nv), loss_fn,
                   checkpoint=None if out is None else Path(out) / "checkpoints" / f"{name}.pt",
                   resume=out is not None, progress=False, log=log)
