@@ -48,7 +48,7 @@ def test_each_imf_recovers_its_component_in_every_channel(decomposed):
     for j in range(3):
         true = comps[:, j:j + 1] * MIX[:, j]           # (T, 3): component j in every channel
         err = rel_err(res.imfs[j], true)
-        assert err < 0.15, (j, err)                      # measured: about 0.01, 0.02, 0.11
+        assert err < 0.05, (j, err)                      # measured: 0.011, 0.016, 0.019
     # and the IMFs are aligned across channels: IMF 2 of channel 3 is the 16 Hz component, not another
     assert abs(M.mean_frequency(res.imfs[1], FS) - 16) < 1.0
 
@@ -70,8 +70,8 @@ def test_one_channel_memd_agrees_with_pypi_emd():
     theirs = PyEMD.EMD()(x)
     for j in range(3):
         a, b = rel_err(ours.imfs[j][:, 0], comps[:, j] * MIX[0, j]), rel_err(theirs[j], comps[:, j] * MIX[0, j])
-        assert a < 0.15 and b < 0.15, (j, a, b)
-        assert rel_err(ours.imfs[j][:, 0], theirs[j]) < 0.15
+        assert a < 0.05 and b < 0.05, (j, a, b)
+        assert rel_err(ours.imfs[j][:, 0], theirs[j]) < 0.01   # measured: 0.000, 0.000, 0.001
 
 
 def test_directions_are_unit_and_spread():
