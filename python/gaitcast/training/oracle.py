@@ -27,7 +27,7 @@ from gaitcast.data.labels import gait_labels
 from gaitcast.data.memd import mask_from_cycle_bins, memd_cycle_bins
 from gaitcast.data.windows import window_view
 from gaitcast.errors import ConfigError, DataError
-from gaitcast.training import pipeline as P
+from gaitcast.training import pipeline as pl
 from gaitcast.training.evaluation_models import training_config
 from gaitcast.training.loop import fit as fit_step
 from gaitcast.training.masking import activation_filter, mask_slices
@@ -175,20 +175,20 @@ def train_oracle(train_recordings, calib_recordings, cfg: dict, variant: str, ou
 
     src, mode = parse_variant(variant)
     log = log or (lambda m: None)
-    channels, fs = P.check_compatible(list(train_recordings) + list(calib_recordings))
+    channels, fs = pl.check_compatible(list(train_recordings) + list(calib_recordings))
     spec = window_spec(cfg)
     L = spec.samples(fs)[0]
     d = cfg["data"]
-    design = P.chain_design(cfg, fs)
-    tr = [P.prepare(r, design) for r in train_recordings]
-    ca = [P.prepare(r, design, angle_only_ok=True) for r in calib_recordings]
-    stats = P.subject_stats(tr + ca, fs)
+    design = pl.chain_design(cfg, fs)
+    tr = [pl.prepare(r, design) for r in train_recordings]
+    ca = [pl.prepare(r, design, angle_only_ok=True) for r in calib_recordings]
+    stats = pl.subject_stats(tr + ca, fs)
     bins = int(d["mask_bins"])
     log(f"oracle {variant}: {src} masks of {len({it.subject for it in tr + ca})} subject(s)")
-    masks = (P.subject_masks(tr + ca, fs, d["threshold"].lower(), bins) if src == "DT"
+    masks = (pl.subject_masks(tr + ca, fs, d["threshold"].lower(), bins) if src == "DT"
              else subject_memd_masks(tr + ca, fs, bins, cache))
     for it, r in zip(tr + ca, list(train_recordings) + list(calib_recordings)):
-        P.normalise(it, r, *stats[r.subject], design)
+        pl.normalise(it, r, *stats[r.subject], design)
     subjects = list(dict.fromkeys(it.subject for it in tr + ca))
     train_subjects = list(dict.fromkeys(it.subject for it in tr))
     target = ca[0].subject if ca else None
@@ -196,8 +196,8 @@ def train_oracle(train_recordings, calib_recordings, cfg: dict, variant: str, ou
     run_mask = masks.get(target, avg)
     masks_t = torch.from_numpy(np.stack([masks.get(s, avg) for s in subjects]).astype(np.float32))
     vf, cap = float(d["val_fraction"]), int(d["max_windows"])
-    tr_ws = P.build_windowset(tr, spec, fs, subjects, "train", vf, cap)
-    va_ws = P.build_windowset(tr, spec, fs, subjects, "val", vf, cap)
+    tr_ws = pl.build_windowset(tr, spec, fs, subjects, "train", vf, cap)
+    va_ws = pl.build_windowset(tr, spec, fs, subjects, "val", vf, cap)
     torch.manual_seed(int(cfg["optim"]["seed"]))
     model = GaitModel(len(channels) * (2 if mode == "I" else 1), L, decouple=True, predict_activation=False,
                       activation_filter=False)
@@ -227,8 +227,8 @@ def train_oracle(train_recordings, calib_recordings, cfg: dict, variant: str, ou
         if cycles < max(1, int(cfg["finetune"]["min_cycles"])):
             steps["finetune"] = {"skipped": True, "cycles": cycles}
         else:
-            c_tr = P.build_windowset(ca, spec, fs, subjects, "train", vf, cap)
-            c_va = P.build_windowset(ca, spec, fs, subjects, "val", vf, cap)
+            c_tr = pl.build_windowset(ca, spec, fs, subjects, "train", vf, cap)
+            c_va = pl.build_windowset(ca, spec, fs, subjects, "val", vf, cap)
             c_tr = c_tr.subset(np.flatnonzero(c_tr.cycle_labelled))
             c_va = c_va.subset(np.flatnonzero(c_va.cycle_labelled))
             if len(c_tr) >= 2:
@@ -237,7 +237,7 @@ def train_oracle(train_recordings, calib_recordings, cfg: dict, variant: str, ou
             else:
                 steps["finetune"] = {"skipped": True, "windows": len(c_tr)}
     model.eval()
-    mean, std = stats[target] if target in stats else P.pooled_stats({s: stats[s] for s in train_subjects})
+    mean, std = stats[target] if target in stats else pl.pooled_stats({s: stats[s] for s in train_subjects})
     return OracleRun(model, mode, design, mean, std, run_mask, spec, fs, steps)
 
 
