@@ -85,11 +85,12 @@ class CanLink(Link):
                             f"{hint}") from None
 
     # -- bus state and recovery (docs/protocol.md, "Bus state and recovery")
-    def bus_state(self) -> str:
-        """Refresh and return the bus state: slcan asks the adapter's status flags."""
+    def bus_state(self, timeout_s: float | None = None) -> str:
+        """Refresh and return the bus state: slcan asks the adapter's status flags (waiting at
+        most timeout_s, default the link's)."""
         if self.interface == "slcan" and self.health.state != "gone":
             try:
-                flags = read_slcan_flags(self.bus, self.timeout_s)
+                flags = read_slcan_flags(self.bus, self.timeout_s if timeout_s is None else timeout_s)
             except Exception as exc:  # the port vanished
                 self.health.gone(f"slcan status read failed: {exc}")
             else:
@@ -310,7 +311,7 @@ class CanLink(Link):
         """The bus state first (slcan flags; a bus-off or vanished bus is re-opened, at most every
         reopen_every_s), then a ping: the state is read back from the motor before any
         re-ENABLE."""
-        if self.bus_state() in ("bus_off", "gone"):
+        if self.bus_state(timeout_s) in ("bus_off", "gone"):
             if self._state == P.ACTIVE:
                 self._state, self._faults = P.SAFE, self._faults | P.FAULT_WATCHDOG
             if not self.reopen():
