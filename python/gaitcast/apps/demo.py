@@ -40,14 +40,21 @@ class DemoPlan:
     finetune_epochs: int
     max_windows: int
     stream_s: float | None     # None: the whole held-out test trial
+    batch_size: int = 512      # optim.batch_size; the few windows of a demo need small batches for steps
+    cosine_period: int = 20    # optim.cosine_period (epochs); = main_epochs anneals the LR within the run
     seed: int = 0
 
 
-QUICK = DemoPlan(subjects=4, speeds=(3.0,), trials=2, duration_s=30.0, timing_epochs=3, main_epochs=4,
-                 finetune_epochs=2, max_windows=120, stream_s=20.0)
+# Both plans train on small batches with the cosine schedule annealed within the run: with the paper's
+# batch of 512 and 20-epoch period a demo made 2-3 optimizer steps per epoch at a nearly constant LR,
+# and both models stayed near the mean angle (R2 0.38 held out and on training data alike: under-
+# trained, not shifted). Batch 32 costs the same CPU per window and gives ~16x the steps.
+QUICK = DemoPlan(subjects=4, speeds=(3.0,), trials=2, duration_s=30.0, timing_epochs=3, main_epochs=8,
+                 finetune_epochs=2, max_windows=200, stream_s=20.0, batch_size=32, cosine_period=8)
 # Sized to finish in about 6-8 minutes on a loaded 2-core machine (docs/online.md has timings).
 FULL = DemoPlan(subjects=5, speeds=(3.0, 4.0), trials=2, duration_s=40.0, timing_epochs=4,
-                main_epochs=6, finetune_epochs=3, max_windows=120, stream_s=None)
+                main_epochs=6, finetune_epochs=3, max_windows=120, stream_s=None, batch_size=32,
+                cosine_period=6)
 
 
 class Progress:
@@ -64,7 +71,8 @@ class Progress:
 
 def _config(plan: DemoPlan, model: str, target: str):
     from gaitcast.training.config import load_config  # deferred: torch (train extra)
-    over = {"model": {"name": model}, "optim": {"seed": plan.seed, "threads": 1},
+    over = {"model": {"name": model}, "optim": {"seed": plan.seed, "threads": 1, "batch_size": plan.batch_size,
+                                                "cosine_period": plan.cosine_period},
             "data": {"max_windows": plan.max_windows},
             "timing": {"epochs": plan.timing_epochs}, "main": {"epochs": plan.main_epochs},
             "finetune": {"target": target, "epochs": plan.finetune_epochs}}
