@@ -174,7 +174,7 @@ class CanSimulator(Runner):
         state = self._bus_fault()
         if state == self._bus_was or self._bus is None:
             return
-        import can
+        import can  # deferred: python-can (CAN links only)
         if state == "bus_off":
             arb, data = 0x40, bytes(8)                        # CAN_ERR_BUSOFF
         elif state == "passive":

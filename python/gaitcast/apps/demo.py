@@ -27,6 +27,7 @@ from gaitcast.online.sources import ReplaySource
 from gaitcast.online.steal_attribution import steal_note
 from gaitcast.runtime import Runtime
 from gaitcast.view.launch import start_view
+from gaitcast.online.bus_summary import bus_line
 
 
 @dataclass
@@ -212,7 +213,6 @@ def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
     print_fn(f"  missed deadlines {s['missed_deadlines']}{steal_note(s)}; targets sent {s['targets_sent']}, "
              f"telemetry received {s['telemetry_received']}; send jitter |p99| "
              f"{f(s['send_jitter_ms']['p99'], 3)} ms")
-    from gaitcast.online.bus_summary import bus_line
 
     if (line := bus_line(s)) is not None:
         print_fn(line)

@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from gaitcast.errors import ConfigError
+from gaitcast.link import parse_link_options
 from gaitcast.online.keep_awake import KeepAwake
 from gaitcast.online.report import write_report
 from gaitcast.online.session import OnlineSession
@@ -15,6 +16,8 @@ from gaitcast.online.steal_attribution import steal_note
 from gaitcast.runtime import Runtime
 from gaitcast.view.cli_args import add_view_option
 from gaitcast.view.launch import start_view
+from gaitcast.online.bus_summary import bus_line
+from gaitcast.online.zero import read_zero
 
 
 def register(sub) -> None:
@@ -51,22 +54,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _link_options(items) -> dict:
-    out = {}
-    for it in items:
-        k, sep, v = it.partition("=")
-        if not sep or not k:
-            raise ConfigError(f"--link-option {it!r}: write KEY=VALUE, e.g. profile=cubemars_v3")
-        try:
-            out[k] = int(v)
-        except ValueError:
-            try:
-                out[k] = float(v)
-            except ValueError:
-                out[k] = v
-    return out
-
-
 def print_summary(s: dict, out=sys.stdout) -> None:
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
@@ -96,7 +83,6 @@ def print_summary(s: dict, out=sys.stdout) -> None:
     if "host_steal_ms" in c:
         loop_cpu = f", {c['loop_cpu_steal_ms']:g} ms of it on the loop's CPU" if "loop_cpu_steal_ms" in c else ""
         print(f"  hypervisor steal during the session: {c['host_steal_ms']:g} ms{loop_cpu}", file=out)
-    from gaitcast.online.bus_summary import bus_line
 
     if (line := bus_line(s)) is not None:
         print(line, file=out)
@@ -136,9 +122,8 @@ def _run(args, log: str) -> int:
             print(f"run: can:virtual is in-process only: the exoskeleton simulator runs on channel "
                   f"{sim.channel!r} in this process (its latency is not a separate device's; "
                   f"use can:slcan over a pty for that)", flush=True)
-        opts = _link_options(args.link_option)
+        opts = parse_link_options(args.link_option)
         if args.zero:
-            from gaitcast.online.zero import read_zero
 
             opts = {**read_zero(args.zero), **opts}
         sink = TargetSink(spec, can_log=f"{log}/can.log", **opts)

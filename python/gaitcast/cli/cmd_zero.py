@@ -1,5 +1,8 @@
 """`gaitcast zero --link can:... --out zero.json`: record the actuator's zero position."""
 from __future__ import annotations
+from gaitcast.errors import ConfigError
+from gaitcast.link import open_link, parse_link_options
+from gaitcast.online.zero import record_zero, write_zero
 
 
 def register(sub) -> None:
@@ -18,15 +21,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gaitcast.cli.cmd_run import _link_options
-    from gaitcast.errors import ConfigError
-    from gaitcast.link import open_link
-    from gaitcast.online.zero import record_zero, write_zero
 
     if not args.link.startswith("can:"):
         raise ConfigError(f"gaitcast zero works on CAN MIT motors (got {args.link!r}); a UART device "
                           "keeps its zero in its own firmware: zero it there")
-    opts = _link_options(args.link_option)
+    opts = parse_link_options(args.link_option)
     opts.pop("offset_rad", None)   # measured, not given
     with open_link(args.link, **opts) as link:
         rec = record_zero(link, args.knee_angle)

@@ -48,3 +48,20 @@ def open_link(spec: str, **options) -> Link:
                               f" e.g. can:{iface}:{'/dev/ttyACM0' if iface == 'slcan' else 'can0'}")
         return CanLink(iface, channel or "gaitcast", **options)
     raise ConfigError(f"unknown link kind {kind!r} in {spec!r}: {_USAGE}")
+
+
+def parse_link_options(items) -> dict:
+    """KEY=VALUE strings (the CLI's --link-option) to open_link keyword arguments, numbers as numbers."""
+    out = {}
+    for it in items:
+        k, sep, v = it.partition("=")
+        if not sep or not k:
+            raise ConfigError(f"--link-option {it!r}: write KEY=VALUE, e.g. profile=cubemars_v3")
+        try:
+            out[k] = int(v)
+        except ValueError:
+            try:
+                out[k] = float(v)
+            except ValueError:
+                out[k] = v
+    return out

@@ -74,7 +74,7 @@ class CanLink(Link):
         self._telemetry: list[P.Telemetry] = []
 
     def _open_bus(self):
-        import can
+        import can  # deferred: python-can (CAN links only)
         try:
             return can.Bus(interface=self.interface, channel=self.channel, **self._bus_opts)
         except (can.CanError, OSError, ValueError) as exc:
@@ -147,7 +147,7 @@ class CanLink(Link):
         return mine
 
     def _recv_all(self) -> list[tuple[mit.MotorReply, int]]:
-        import can
+        import can  # deferred: python-can (CAN links only)
         out = []
         for _ in range(1000):
             try:
@@ -199,7 +199,7 @@ class CanLink(Link):
     def _probe_other_ids(self, ids=range(1, 17)) -> None:
         """Exit-motor-mode (zero torque: safe before anything runs) to a few other IDs, so the
         message can say which motor is on the bus instead."""
-        import can
+        import can  # deferred: python-can (CAN links only)
         for i in ids:
             if i == self.motor_id:
                 continue

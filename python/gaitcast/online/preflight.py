@@ -121,7 +121,6 @@ def run_preflight(sink, limits: Limits, watchdog_ms: int = 150) -> PreflightRepo
     """All checks for a TargetSink before the session's first ENABLE. `none` passes trivially.
     UART: STATUS carries no angle, so the first-angle check is the firmware's (ENABLE outside the
     limits is refused with NACK 4, which the session reports and does not retry blindly)."""
-    from gaitcast.link import LinkError
 
     rep = PreflightReport(limits)
     if not sink.has_device:
