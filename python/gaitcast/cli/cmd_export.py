@@ -81,7 +81,7 @@ def run(args) -> int:
     if auto_opts and kind != "auto":
         raise ConfigError(f"{', '.join(auto_opts)} only apply to --quantize auto")
     if kind == "auto":
-        from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG, DEFAULT_HOPS, format_choice
+        from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG, DEFAULT_HOPS, format_choice  # deferred: only for auto
 
         if rec is None:
             raise ConfigError("--quantize auto measures each precision's accuracy cost on a recording: pass --data "

@@ -301,7 +301,7 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
     quantize 'auto': the precision measured on this machine (gaitcast.bundle.choice.export_auto;
     `choice` = its budget_deg / candidates / hops / log, `accuracy_recording` a Recording or a list)."""
     if quantize == "auto":
-        from gaitcast.bundle.choice import export_auto
+        from gaitcast.bundle.choice import export_auto  # deferred: only for --quantize auto
 
         recs = accuracy_recording if isinstance(accuracy_recording, (list, tuple)) else \
             [accuracy_recording] if accuracy_recording is not None else []

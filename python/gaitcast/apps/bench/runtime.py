@@ -195,7 +195,8 @@ def run(args) -> int:
         raise ConfigError("--quantize needs the models (--run or the generated ones), not --bundle; "
                           "export a quantised bundle with gaitcast export --quantize and pass it as --bundle")
     pin_one_core()
-    from gaitcast.bundle.machine import cpu_info, describe_machine, mlas_paths, ops_that_ran, runtime_isa
+    from gaitcast.bundle.machine import (  # deferred: as the imports above
+        cpu_info, describe_machine, mlas_paths, ops_that_ran, runtime_isa)
 
     print(describe_machine(), flush=True)
     tmp = tempfile.TemporaryDirectory(prefix="gaitcast-bench-")
