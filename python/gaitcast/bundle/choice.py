@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitcast.bundle.machine import cpu_info, mlas_paths
+from gaitcast.bundle.manifest import replace_bundle
 from gaitcast.errors import ConfigError
 from gaitcast.predict import recording_for_bundle, runtime_predict
 from gaitcast.runtime import Runtime
@@ -259,32 +260,17 @@ def export_auto(export_candidate, out, recs, *, budget_deg: float = DEFAULT_BUDG
 def write_chosen(bundles: dict, choice: dict, out, overwrite: bool = False) -> Path:
     """Copy the chosen candidate to `out` with `precision_choice` in its manifest, atomically (a
     temporary sibling renamed into place)."""
-    out = Path(out)
     src = Path(bundles[choice["chosen"]])
-    if out.exists():
-        if not overwrite:
-            raise ConfigError(f"{out} exists; pass --force to replace it")
-        if not (out / "manifest.json").is_file():
-            raise ConfigError(f"{out} exists and is not a bundle; refusing to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+
+    def fill(tmp: Path) -> None:
         for f in src.iterdir():
             if f.is_file():
                 shutil.copy2(f, tmp / f.name)
         man = json.loads((tmp / "manifest.json").read_text())
         man["precision_choice"] = choice
         (tmp / "manifest.json").write_text(json.dumps(man, indent=1) + "\n")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+
+    return replace_bundle(out, overwrite, fill)
 
 
 def format_choice(choice: dict) -> str:

@@ -96,6 +96,20 @@ def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, h
         "quality": {**DEFAULT_QUALITY, **(quality or {})},
         "provenance": {"gaitcast_version": gaitcast.__version__, **(provenance or {})},
     }
+
+    def fill(tmp: Path) -> None:
+        (tmp / "model.onnx").write_bytes(model_onnx)
+        if timing_onnx is not None:
+            (tmp / "timing.onnx").write_bytes(timing_onnx)
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+
+    return replace_bundle(out, overwrite, fill)
+
+
+def replace_bundle(out, overwrite: bool, fill) -> Path:
+    """Write a bundle folder atomically: `fill(tmp)` writes a temporary sibling, which is then renamed
+    over `out`. Refuses to replace an existing folder without `overwrite`, or one that is not a bundle."""
+    out = Path(out)
     if out.exists():
         if not overwrite:
             raise ConfigError(f"{out} exists; pass --force (overwrite=True) to replace it")
@@ -107,10 +121,7 @@ def write_bundle(out, *, channels, fs: float, window_length: int, stride: int, h
     os.umask(umask)
     os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a bundle is an ordinary folder
     try:
-        (tmp / "model.onnx").write_bytes(model_onnx)
-        if timing_onnx is not None:
-            (tmp / "timing.onnx").write_bytes(timing_onnx)
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+        fill(tmp)
         if out.exists():
             shutil.rmtree(out)
         os.replace(tmp, out)
