@@ -93,7 +93,7 @@ def test_export_refuses_to_overwrite_and_writes_nothing_half(exported, tmp_path)
     assert not (tmp_path / "x").exists() and not list(tmp_path.glob(".x.*"))
 
 
-@pytest.mark.parametrize("name", ["stcnn", "lstm", "tcn", "transformer"])
+@pytest.mark.parametrize("name", ["stcnn", "lstm", "tcn", "transformer", "envelope"])
 def test_baselines_export_and_match_torch(name):
     import torch
 

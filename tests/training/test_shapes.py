@@ -60,7 +60,7 @@ def test_layer_shapes_match_docs(name, C, L, body):
 
 def test_every_model_has_a_documented_block():
     names = {b[0] for b in blocks()}
-    for n in ("proposed", "timing", "stcnn", "lstm", "tcn", "transformer", "timesnet"):
+    for n in ("proposed", "timing", "stcnn", "lstm", "tcn", "transformer", "timesnet", "envelope"):
         assert n in names
 
 

@@ -10,7 +10,7 @@ from gaitcast.training.models import build_model  # noqa: E402
 from gaitcast.training.steps import Batcher, epoch_batches, main_loss  # noqa: E402
 
 VARIANTS = ["none", "A", "B", "C", "A,B", "A,C", "B,C", "A,B,C"]
-BASELINES = ["stcnn", "lstm", "tcn", "transformer", "timesnet", "adabn"]
+BASELINES = ["stcnn", "lstm", "tcn", "transformer", "timesnet", "adabn", "envelope"]
 
 
 @pytest.fixture(scope="module")

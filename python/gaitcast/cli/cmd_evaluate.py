@@ -29,8 +29,10 @@ def register(sub) -> None:
     p.add_argument("--format", help="dataset format if not detected")
     p.add_argument("--out", required=True, help="experiment folder (created; re-running resumes it)")
     p.add_argument("--grid", metavar="TOML", help="grid declaration ([grid] table); options below override it")
-    p.add_argument("--protocol", choices=("loso", "trials"))
-    p.add_argument("--target-trials", type=_list(int), metavar="K,...", help="target trials, e.g. 0,1,2,3 (loso)")
+    p.add_argument("--protocol", choices=("loso", "paper", "trials"),
+                   help="loso (target trials calibrate step 3), paper (target trials in steps 1-2, no step 3), "
+                        "trials (within subject)")
+    p.add_argument("--target-trials", type=_list(int), metavar="K,...", help="target trials, e.g. 0,1,2,3 (loso, paper)")
     p.add_argument("--models", type=_list(), metavar="M,...",
                    help="proposed,baseline,lstm,tcn,transformer,timesnet,adabn,ridge,mean or module:function")
     p.add_argument("--variants", type=_list(), metavar="V,...", help="proposed-model switches, e.g. ABC,AB,A,none")

@@ -53,8 +53,15 @@ def split_of(ds, u: dict) -> protocols.Split:
 
 
 def target_mask(split: protocols.Split, threshold: str):
-    """The target's principal activation mask and where it came from. With calibration data it is
-    the target's own; without (k = 0) it is the average of the training subjects' masks."""
+    """The target's principal activation mask and where it came from. With calibration data, or
+    with its trials in training (the paper's protocol), it is the target's own; without (k = 0) it is
+    the average of the training subjects' masks."""
+    own = [r for r in split.train if r.subject == split.target]
+    if own:  # the paper's protocol: the target's trials are training data, and so is its mask
+        try:
+            return subject_mask(own, threshold), "target trials in training"
+        except DataError:
+            pass
     if split.calib:
         try:
             return subject_mask(split.calib, threshold), "calibration"

@@ -143,7 +143,7 @@ def expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
 def _expand(spec: GridSpec, ds, fingerprint: str) -> list[dict]:
 
     wspec = WindowSpec(spec.window_s, spec.stride_s, spec.horizon_s)
-    ks = spec.target_trials if spec.protocol == "loso" else [0]
+    ks = spec.target_trials if spec.protocol in protocols.TARGET_TRIAL_PROTOCOLS else [0]
     folds_by_k = {}
     for k in ks:
         splits = protocols.make_splits(ds, spec.protocol, k=k, targets=spec.subjects,

@@ -22,9 +22,10 @@ import numpy as np
 from gaitcast.data.recording import Recording
 from gaitcast.errors import ConfigError
 
-TORCH_MODELS = ("proposed", "baseline", "lstm", "tcn", "transformer", "timesnet", "adabn")
+TORCH_MODELS = ("proposed", "baseline", "lstm", "tcn", "transformer", "timesnet", "adabn", "envelope")
 BUILTIN = {"mean": "gaitcast.evaluation.ridge:fit_mean", "ridge": "gaitcast.evaluation.ridge:fit_ridge"}
-VARIANT_LETTERS = "ABCR"
+VARIANT_LETTERS = "ABCRDUS"  # the paper's A, B, C, then gaitcast's R, D, U, S (docs/model.md)
+NEEDS_A = "RDU"
 
 
 @dataclass
@@ -63,9 +64,10 @@ def resolve(name: str) -> Callable[[FitTask], Fitted]:
 
 
 def normalise_variant(model: str, variant) -> str:
-    """Variants are subsets of the switches A, B, C (the paper's) and R (gaitcast's reconstructed-angle
-    loss, needs A) written in order ("ABC", "AC", "ABCR", ...; "none" for none); only the proposed
-    model has them, every other model is "-"."""
+    """Variants are subsets of the switches A, B, C (the paper's) and gaitcast's R (reconstructed-angle
+    loss), D (amplitude head on a detached feature), U (decoupled losses in angle units), S (selection
+    on the validation angle RMSE); R, D and U need A. Written in the order ABCRDUS ("ABC", "AC",
+    "ABCR", "ADU", ...; "none" for none); only the proposed model has them, every other model is "-"."""
     if model != "proposed":
         return "-"
     v = str(variant if variant is not None else "ABC").strip().upper()
@@ -73,9 +75,11 @@ def normalise_variant(model: str, variant) -> str:
         return "none"
     bad = sorted(set(v) - set(VARIANT_LETTERS))
     if bad:
-        raise ConfigError(f"variant {variant!r}: unknown switch(es) {bad}; use letters from A, B, C, R or 'none'")
-    if "R" in v and "A" not in v:
-        raise ConfigError(f"variant {variant!r}: R (the reconstructed-angle loss) needs A (decoupling); add A")
+        raise ConfigError(f"variant {variant!r}: unknown switch(es) {bad}; use letters from "
+                          f"{', '.join(VARIANT_LETTERS)} or 'none'")
+    for c in NEEDS_A:
+        if c in v and "A" not in v:
+            raise ConfigError(f"variant {variant!r}: {c} needs A (decoupling); add A")
     return "".join(c for c in VARIANT_LETTERS if c in v)
 
 

@@ -8,6 +8,10 @@
   from calib_fraction * n + gap to the end, the same test stretch for every k so the k columns
   compare like with like. The gap is at least one window, so no test window overlaps a calibration
   window (default: window + horizon, so no calibration label lies inside a test window either).
+- `paper`: the paper's protocol (Fu et al., Table V caption and Section III): as `loso`, but the
+  target's k trials (per speed; one-recording targets: the same calibration pieces) join the
+  training set of steps 1-2, and there is no step 3 (no calibration part). The test part is the
+  same as `loso`'s for the same k, so the two protocols compare on the same windows.
 - `trials`: within one subject, fold f holds out the f-th trial of every speed and trains on the
   others (the paper's 4-fold per-subject validation). A single-recording subject gets blocked
   k-fold over time instead: fold f tests the f-th of `folds` contiguous blocks and trains on the
@@ -29,7 +33,8 @@ from gaitcast.data.windows import WindowSpec
 from gaitcast.errors import ConfigError, DataError
 from gaitcast.data.labels import angle_on_emg_timeline
 
-PROTOCOLS = ("loso", "trials")
+PROTOCOLS = ("loso", "paper", "trials")
+TARGET_TRIAL_PROTOCOLS = ("loso", "paper")  # protocols with a target-trials axis k
 CALIB_PIECES = 3  # k in {0..3} target trials (Table V's columns)
 
 
@@ -165,6 +170,17 @@ def loso(ds: Dataset, k: int, targets=None, calib_fraction: float = 0.3, spec: W
     return splits
 
 
+def paper(ds: Dataset, k: int, targets=None, calib_fraction: float = 0.3, spec: WindowSpec = WindowSpec(),
+          gap_s: float | None = None) -> list[Split]:
+    """The paper's protocol: `loso`'s folds with the target's k trials moved into training (no
+    calibration part, so no step 3); see the module docstring."""
+    out = []
+    for s in loso(ds, k, targets, calib_fraction, spec, gap_s):
+        notes = dict(s.notes, mode=f"paper ({s.notes['mode']})", target_trials_in_training=len(s.calib))
+        out.append(Split(s.fold, s.target, s.k, s.train + s.calib, [], s.test, notes))
+    return out
+
+
 def trials(ds: Dataset, targets=None, folds: int | None = None, spec: WindowSpec = WindowSpec(),
            gap_s: float | None = None) -> list[Split]:
     """Within-subject k-fold splits (see the module docstring)."""
@@ -226,6 +242,8 @@ def make_splits(ds: Dataset, protocol: str, k: int = 0, targets=None, calib_frac
                 folds: int | None = None, spec: WindowSpec = WindowSpec(), gap_s: float | None = None):
     if protocol == "loso":
         out = loso(ds, k, targets, calib_fraction, spec, gap_s)
+    elif protocol == "paper":
+        out = paper(ds, k, targets, calib_fraction, spec, gap_s)
     elif protocol == "trials":
         out = trials(ds, targets, folds, spec, gap_s)
     else:

@@ -108,6 +108,12 @@ def validate(cfg: dict) -> None:
         raise ConfigError(f"data.val_fraction must be in [0, 0.9), got {cfg['data']['val_fraction']}")
     if cfg["optim"]["batch_size"] < 2:
         raise ConfigError("optim.batch_size must be >= 2 (batch norm needs two windows)")
+    if cfg["optim"]["schedule"] not in ("restarts", "run"):
+        raise ConfigError(f"optim.schedule {cfg['optim']['schedule']!r}: use \"restarts\" (cosine warm restarts "
+                          "every optim.cosine_period epochs) or \"run\" (one cosine over each step's epochs)")
+    if cfg["main"]["select"] not in ("loss", "angle"):
+        raise ConfigError(f"main.select {cfg['main']['select']!r}: use \"loss\" (select on the training loss) "
+                          "or \"angle\" (on the validation angle RMSE)")
     w = cfg["main"]["angle_weight"]
     if not (w >= 0 and w < float("inf")):
         raise ConfigError(f"main.angle_weight must be a finite number >= 0 (weight of L4 in variants with R), "

@@ -1,5 +1,6 @@
-"""The epoch loop shared by the three training steps: Adam + cosine annealing with warm restarts,
-early stopping on a validation loss, per-epoch CSV metrics, atomic checkpoints, --resume, NaN stop.
+"""The epoch loop shared by the three training steps: Adam + cosine annealing (with warm restarts
+every `cosine_period` epochs, the paper's, or one cosine over the step's whole run, `schedule =
+"run"`, so a short run anneals to lr_min at its last optimizer step), early stopping on a validation loss, per-epoch CSV metrics, atomic checkpoints, --resume, NaN stop.
 
 Determinism: given the seed, the shuffling generator, torch's RNG and the model start are fixed;
 a checkpoint stores all of them, so a resumed run continues exactly where it stopped (CPU).
@@ -37,6 +38,18 @@ class StepSpec:
     cosine_period: int
     lr_min: float
     seed: int
+    schedule: str = "restarts"        # "restarts": cosine warm restarts per epoch; "run": one cosine per step
+
+
+SCHEDULES = ("restarts", "run")
+
+
+def run_cosine_lr(spec: StepSpec, t: int, total: int) -> float:
+    """Learning rate at optimizer step t (0-based) of `total` for schedule "run": a half cosine from
+    spec.lr at the first step to spec.lr_min at the last."""
+    if total <= 1:
+        return spec.lr_min if total == 1 else spec.lr
+    return spec.lr_min + (spec.lr - spec.lr_min) * 0.5 * (1.0 + math.cos(math.pi * t / (total - 1)))
 
 
 @dataclass
@@ -46,6 +59,7 @@ class StepResult:
     epochs_run: int
     stopped_early: bool
     history: list = field(default_factory=list)
+    schedule: dict = field(default_factory=dict)   # what the learning rate did (run.json)
 
 
 class Progress:
@@ -99,12 +113,19 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
     epoch_indices(rng) -> list of index arrays, one per batch of the epoch (rng: numpy Generator)
     make_batch(idx, rng) -> batch dict (with "n"); built lazily, one batch in memory at a time
     loss_fn(model, batch) -> (loss tensor, dict of float components)
-    val_loss(model) -> float (model already in eval mode, no grad)
+    val_loss(model) -> float, or (float, dict of extra per-epoch columns); the float selects
+    (model already in eval mode, no grad)
     """
+    if spec.schedule not in SCHEDULES:
+        raise ValueError(f"unknown schedule {spec.schedule!r}; use one of {SCHEDULES}")
     params = list(params if params is not None else model.parameters())
     opt = torch.optim.Adam(params, lr=spec.lr, betas=tuple(spec.betas), weight_decay=spec.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(opt, T_0=max(1, spec.cosine_period),
                                                                  eta_min=spec.lr_min)
+    by_run = spec.schedule == "run"
+    # batches per epoch do not depend on the shuffle, so a throwaway generator counts them
+    per_epoch = len(epoch_indices(np.random.default_rng(0))) if by_run else 0
+    total_steps = per_epoch * spec.epochs
     rng = np.random.default_rng(spec.seed)
     torch.manual_seed(spec.seed)
     start, best, best_epoch, bad, history = 0, math.inf, -1, 0, []
@@ -122,7 +143,8 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
             log(f"{spec.name}: resumed after epoch {start} (best val {best:.4f} at epoch {best_epoch + 1})")
         if ck.get("stopped_early") or start >= spec.epochs:  # nothing left to do for this step
             model.load_state_dict(best_state)
-            return StepResult(best, best_epoch, start, ck.get("stopped_early", False), history)
+            return StepResult(best, best_epoch, start, ck.get("stopped_early", False), history,
+                              schedule_record(spec, per_epoch))
     bar = Progress(spec.name, spec.epochs, progress)
     writer = None
     if tensorboard_dir is not None:
@@ -150,6 +172,10 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
                 raise TrainingError(f"loss became {loss.item()} at {where}; {kept}. Lower optim.lr "
                                     "(e.g. --set optim.lr=0.0005) or check the data for extreme values, "
                                     "then run again (or --resume)")
+            if by_run:  # the lr this step uses; the last step of the run gets lr_min
+                for g in opt.param_groups:
+                    g["lr"] = run_cosine_lr(spec, epoch * per_epoch + b, total_steps)
+            step_lr = opt.param_groups[0]["lr"]
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -159,10 +185,13 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
             for k, v in comps.items():
                 comp_sum[k] = comp_sum.get(k, 0.0) + v * n
             bar.batch(epoch, b + 1, len(batches), total / max(1, count), start)
-        sched.step()
+        if not by_run:
+            sched.step()
         model.eval()
         with torch.no_grad():
-            v = float(val_loss(model))
+            v = val_loss(model)
+        v, extra = (v if isinstance(v, tuple) else (v, {}))
+        v = float(v)
         if not math.isfinite(v):
             raise TrainingError(f"{spec.name} epoch {epoch + 1}: validation loss is {v}; the model diverged. "
                                 "Lower optim.lr and run again")
@@ -174,6 +203,9 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
             bad += 1
         row = {"epoch": epoch + 1, "train_loss": total / max(1, count), "val_loss": v,
                "lr": opt.param_groups[0]["lr"], "seconds": time.monotonic() - t0, "best": int(improved)}
+        if by_run:  # the lr the epoch's last step used (restarts: the next epoch's, as before)
+            row["lr"] = step_lr
+        row.update(extra)
         row.update({k: s / max(1, count) for k, s in comp_sum.items()})
         history.append(row)
         bar.epoch(epoch, row)
@@ -195,7 +227,15 @@ def fit(model: torch.nn.Module, spec: StepSpec, epoch_indices: Callable, make_ba
     if writer is not None:
         writer.close()
     model.load_state_dict(best_state)
-    return StepResult(best, best_epoch, epoch + 1, stopped, history)
+    return StepResult(best, best_epoch, epoch + 1, stopped, history, schedule_record(spec, per_epoch))
+
+
+def schedule_record(spec: StepSpec, per_epoch: int) -> dict:
+    if spec.schedule == "run":
+        return {"kind": "cosine over the run", "lr": spec.lr, "lr_min": spec.lr_min,
+                "optimizer_steps": per_epoch * spec.epochs}
+    return {"kind": "cosine warm restarts", "lr": spec.lr, "lr_min": spec.lr_min,
+            "period_epochs": spec.cosine_period}
 
 
 def _append_csv(path: Path, row: dict) -> None:

@@ -244,7 +244,7 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
 def _res(r, n_windows: int, batch_size: int) -> dict:
     per_epoch = len(epoch_batches(n_windows, batch_size, None, False))
     return {"best_val": r.best_val, "best_epoch": r.best_epoch + 1, "epochs_run": r.epochs_run,
-            "stopped_early": r.stopped_early, "windows": n_windows,
+            "stopped_early": r.stopped_early, "windows": n_windows, "schedule": r.schedule,
             "optimizer_steps": per_epoch * (r.best_epoch + 1), "optimizer_steps_run": per_epoch * r.epochs_run}
 
 
@@ -329,6 +329,11 @@ def save_run(run: TrainedRun, out, data_fingerprint: str = "") -> None:
                   "decouple": bool(getattr(run.model, "decouple", False)),
                   "predict_activation": bool(getattr(run.model, "predict_activation", False)),
                   "activation_filter": run.uses_filter,
+                  "switches": {k: bool(getattr(run.model, a, False)) for k, a in
+                               (("D", "detach_amplitude"), ("U", "angle_units"), ("S", "select_angle"))},
+                  "selection": ("validation angle RMSE" if (bool(getattr(run.model, "select_angle", False)) or
+                                                            run.config["main"]["select"] == "angle")
+                                else "validation loss"),
                   "outputs": list(getattr(run.model, "outputs", ("angle",))),
                   "target_mean": run.model.target_mean.tolist(), "target_std": run.model.target_std.tolist()},
         "target": run.target,

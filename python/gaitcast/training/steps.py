@@ -33,7 +33,7 @@ def step_spec(cfg: dict, step: str) -> StepSpec:
     lr = s.get("lr", o["lr"])
     return StepSpec(step, int(s["epochs"]), int(s["patience"]), float(lr), tuple(o["betas"]),
                     float(o["weight_decay"]), int(o["cosine_period"]), float(o["lr_min"]),
-                    int(o["seed"]) + {"timing": 0, "main": 1, "finetune": 2}[step])
+                    int(o["seed"]) + {"timing": 0, "main": 1, "finetune": 2}[step], str(o["schedule"]))
 
 
 def epoch_batches(n: int, batch_size: int, rng, shuffle: bool = True):
@@ -96,19 +96,34 @@ def main_loss(alpha: float, angle_weight: float = 0.0, angle_scaler=None):
     """L1 + L2 + alpha * L3, plus `angle_weight` * L4 for decoupled models: L4 is the MSE of the
     reconstructed angle mu*G + sigma against the true one (both z-scored with the training angle's
     `angle_scaler` = (mean, std)). L1 and L2 weigh an error in G alike at every phase, but the angle
-    pays it times mu; L4 weighs it as the evaluation does (gaitcast's addition, not the paper's)."""
+    pays it times mu; L4 weighs it as the evaluation does (gaitcast's addition, not the paper's).
+
+    Models with `angle_units` (switch U) get L1 and L2 in angle units instead of z-scored G, mu and
+    sigma: L1 = mean((mu_true * dG)^2) / s^2, the angle error the pattern error makes at the true
+    amplitude, and L2 = mean(dmu^2 + dsigma^2) / s^2, errors in degrees, s the training angle's std;
+    so 1 deg of sigma error costs exactly what 1 deg of angle error costs a non-decoupled model
+    (z-scored G, mu, sigma put the cost of 1 deg of sigma about 100x above 1 deg through G)."""
     beta = float(angle_weight)
     if beta > 0 and angle_scaler is None:
         raise ValueError("main_loss: angle_weight > 0 needs the training angle's (mean, std)")
-    am, asd = _mean_std(angle_scaler) if beta > 0 else (0.0, 1.0)
+    am, asd = _mean_std(angle_scaler) if angle_scaler is not None else (0.0, 1.0)
 
     def loss_fn(model, batch):
         out = model(batch["x"])
         y = batch["y"]
         comps = {}
         if getattr(model, "decouple", False):
-            l1 = F.mse_loss(out["pattern"], y[:, :1])
-            l2 = F.mse_loss(out["amplitude"], y[:, 1:3])
+            if getattr(model, "angle_units", False):
+                if angle_scaler is None:
+                    raise ValueError("main_loss: switch U (angle units) needs the training angle's (mean, std)")
+                m, s = model.target_mean, model.target_std
+                yt = y * s + m                                       # true G, mu, sigma
+                pt = torch.cat([out["pattern"], out["amplitude"]], 1) * s + m
+                l1 = torch.mean((yt[:, 1] * (pt[:, 0] - yt[:, 0])) ** 2) / asd ** 2
+                l2 = torch.mean((pt[:, 1] - yt[:, 1]) ** 2 + (pt[:, 2] - yt[:, 2]) ** 2) / asd ** 2
+            else:
+                l1 = F.mse_loss(out["pattern"], y[:, :1])
+                l2 = F.mse_loss(out["amplitude"], y[:, 1:3])
             loss = l1 + l2
             comps.update(L1_pattern=l1.item(), L2_amplitude=l2.item())
             if beta > 0:
@@ -151,6 +166,24 @@ def angle_only_loss(angle_scaler):
 def timing_loss(model, batch):
     loss = F.mse_loss(model(batch["x"]), batch["y"])
     return loss, {}
+
+
+def angle_rmse(model, batcher, angles: np.ndarray) -> float:
+    """Validation RMSE (deg) of the model's angle (mu*G + sigma when decoupled) against `angles`
+    (N,), the true angle of each of the batcher's N windows (already filtered as at test time)."""
+    n = angles.size
+    if n == 0:
+        return float("nan")
+    sq = 0.0
+    for idx in epoch_batches(n, EVAL_BATCH, None, shuffle=False):
+        pred = model.denormalise(model(batcher(idx)["x"]))["angle"].double().numpy()
+        sq += float(np.sum((pred - angles[idx]) ** 2))
+    return float(np.sqrt(sq / n))
+
+
+def selects_on_angle(model, cfg) -> bool:
+    """Step 2-3 selection on the validation angle RMSE: switch S, or main.select = "angle" (any model)."""
+    return bool(getattr(model, "select_angle", False)) or cfg["main"]["select"] == "angle"
 
 
 def mean_loss(model, loss_fn, batcher, n: int) -> float:
@@ -223,9 +256,15 @@ def train_main(model, train_ws, val_ws, masks_t, scaler, cfg, timing, out: Path 
                          angle_scaler))
     bs = int(cfg["optim"]["batch_size"])
     if len(val_ws):
-        val = lambda m: mean_loss(m, loss_fn, vb, len(val_ws))  # noqa: E731
-    else:  # calibration too short to hold out windows: select on the training loss
-        val = lambda m: mean_loss(m, loss_fn, tb, min(len(train_ws), 1024))  # noqa: E731
+        vbatch, vn, vangle = vb, len(val_ws), val_ws.angle
+    else:  # calibration too short to hold out windows: select on the training windows
+        vbatch, vn = tb, min(len(train_ws), 1024)
+        vangle = train_ws.angle[:vn]
+    by_angle = selects_on_angle(model, cfg)
+
+    def val(m):  # (selection value, extra columns): the loss and the angle RMSE are both recorded
+        loss, rmse = mean_loss(m, loss_fn, vbatch, vn), angle_rmse(m, vbatch, np.asarray(vangle, np.float64))
+        return (rmse, {"val_main_loss": loss}) if by_angle else (loss, {"val_angle_rmse": rmse})
     if source_bn:
 
         # an evenly spaced SOURCE_BN_WINDOWS of them bound the cost on large sets (rows = B*C*T each)

@@ -8,6 +8,12 @@ Switches (the paper's ablation, Table V):
                               the encoder (done by the data pipeline / runtime; no weights here)
     R angle_loss          (gaitcast's, needs A) training adds L4, the error of the reconstructed
                               angle mu*G + sigma (steps.main_loss); same network, same outputs
+    D detach_amplitude    (needs A) the amplitude head reads the encoder feature detached: L2 trains
+                              the amplitude head only, not the encoder (eq. 8 read literally)
+    U angle_units         (needs A) L1 and L2 in angle units (steps.main_loss): 1 deg of mu, sigma
+                              or mu*G error costs like 1 deg of angle error
+    S select_angle        early stopping / model selection on the validation angle RMSE (deg)
+                              instead of the training loss (steps.train_main); training only
 
     input                      (B, C, L)              (B, 8, 1200)
     encoder                    (B, C*T2*16)           (B, 6016)
@@ -31,11 +37,15 @@ from gaitcast.training.models.layers import mlp
 
 class GaitModel(nn.Module):
     def __init__(self, channels: int, length: int, decouple: bool = True,
-                 predict_activation: bool = True, activation_filter: bool = True, angle_loss: bool = False):
+                 predict_activation: bool = True, activation_filter: bool = True, angle_loss: bool = False,
+                 detach_amplitude: bool = False, angle_units: bool = False, select_angle: bool = False):
         super().__init__()
-        if angle_loss and not decouple:
-            raise ValueError("angle_loss (switch R) needs decouple (switch A)")
+        for on, letter in ((angle_loss, "R"), (detach_amplitude, "D"), (angle_units, "U")):
+            if on and not decouple:
+                raise ValueError(f"switch {letter} needs decouple (switch A)")
         self.angle_loss = bool(angle_loss)
+        self.detach_amplitude, self.angle_units = bool(detach_amplitude), bool(angle_units)
+        self.select_angle = bool(select_angle)
         self.channels, self.length = channels, length
         self.decouple, self.predict_activation = bool(decouple), bool(predict_activation)
         self.activation_filter = bool(activation_filter)
@@ -57,8 +67,11 @@ class GaitModel(nn.Module):
 
     def forward(self, x):  # (B, C, L) -> dict of normalised outputs
         h = self.encoder(x)
-        out = ({"pattern": self.pattern_head(h), "amplitude": self.amplitude_head(h)} if self.decouple
-               else {"angle": self.angle_head(h)})
+        if self.decouple:  # D: no gradient from the amplitude head (L2) into the encoder
+            out = {"pattern": self.pattern_head(h),
+                   "amplitude": self.amplitude_head(h.detach() if self.detach_amplitude else h)}
+        else:
+            out = {"angle": self.angle_head(h)}
         if self.decoder is not None:
             out["mask"] = self.decoder(h)
         return out
