@@ -63,7 +63,7 @@ def test_toml_declaration_and_command_line_override(tmp_path, multi_trial):
     (dict(data=""), "no dataset"),
     (dict(protocol="kfold"), "unknown protocol"),
     (dict(thresholds=["q2x"]), "unknown threshold"),
-    (dict(models=["proposed"], variants=["AD"]), "unknown switch"),
+    (dict(models=["proposed"], variants=["AX"]), "unknown switch"),
     (dict(target_trials=[-1]), ">= 0"),
     (dict(models=[]), "models is empty"),
 ])
