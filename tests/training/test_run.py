@@ -131,7 +131,7 @@ def test_unknown_config_key_names_the_valid_ones():
     with pytest.raises(ConfigError, match=r"unknown table \[mian\]"):
         load_config(overrides={"mian": {"epochs": 3}})
     with pytest.raises(ConfigError, match="unknown switch"):
-        load_config(overrides={"model": {"variant": "A,D"}})
+        load_config(overrides={"model": {"variant": "A,X"}})
     with pytest.raises(ConfigError, match="needs A"):
         load_config(overrides={"model": {"variant": "B,C,R"}})
     for bad in (-1.0, float("nan"), float("inf")):
