@@ -34,7 +34,7 @@ def register(sub) -> None:
                         "trials (within subject)")
     p.add_argument("--target-trials", type=_list(int), metavar="K,...", help="target trials, e.g. 0,1,2,3 (loso, paper)")
     p.add_argument("--models", type=_list(), metavar="M,...",
-                   help="proposed,baseline,lstm,tcn,transformer,timesnet,adabn,ridge,mean or module:function")
+                   help="proposed,baseline,lstm,tcn,transformer,timesnet,adabn,envelope,ridge,mean or module:function")
     p.add_argument("--variants", type=_list(), metavar="V,...", help="proposed-model switches, e.g. ABC,AB,A,none")
     p.add_argument("--thresholds", type=_list(), metavar="T,...", help="activation thresholds: q1,mean,q3")
     p.add_argument("--subjects", type=_list(), metavar="S,...", help="target subjects (default: all)")
