@@ -26,7 +26,8 @@ def offline_rmse(cell_dir: Path, cfg: dict, datasets: dict) -> float:
     import torch
 
     from gaitcast.evaluation import cell
-    from gaitcast.training.run import load_run, predict
+    from gaitcast.training.predict import predict
+    from gaitcast.training.run_folder import load_run
 
     if cfg["data"] not in datasets:
         datasets[cfg["data"]] = cell.load(cfg["data"], cfg.get("format"))

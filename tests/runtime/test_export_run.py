@@ -1,5 +1,5 @@
 """`gaitcast export --run` on a run folder written by the training side (weights random, saved with
-gaitcast.training.run.save_run), then `gaitcast predict` with the three engines."""
+gaitcast.training.run_folder.save_run), then `gaitcast predict` with the three engines."""
 import csv
 
 import numpy as np
@@ -21,7 +21,7 @@ def run_and_data(tmp_path_factory, synth_recording):
     from gaitcast.training.config import defaults
     from gaitcast.training.models import build_model
     from gaitcast.training.models.timing import TimingPredictor
-    from gaitcast.training.run import TrainedRun, save_run
+    from gaitcast.training.run_folder import TrainedRun, save_run
 
     root = tmp_path_factory.mktemp("run")
     torch.manual_seed(4)

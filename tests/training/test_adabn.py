@@ -9,7 +9,8 @@ from gaitcast.data.labels import gait_labels  # noqa: E402
 from gaitcast.data.windows import window_starts, window_view  # noqa: E402
 from gaitcast.training.models import build_model  # noqa: E402
 from gaitcast.training.models.adabn import _rows, adapt_batchnorm, batchnorm_layers  # noqa: E402
-from gaitcast.training.run import predict, split_target, train_pipeline  # noqa: E402
+from gaitcast.training.predict import predict  # noqa: E402
+from gaitcast.training.run import split_target, train_pipeline  # noqa: E402
 
 
 def bn_input_stats(model, x, batch=32):

@@ -13,7 +13,8 @@ from gaitcast.data.labels import gait_labels  # noqa: E402
 from gaitcast.data.recording import Recording  # noqa: E402
 from gaitcast.errors import ConfigError, DataError  # noqa: E402
 from gaitcast.training.pipeline import head  # noqa: E402
-from gaitcast.training.run import plan, train_pipeline  # noqa: E402
+from gaitcast.training.plan import plan  # noqa: E402
+from gaitcast.training.run import train_pipeline  # noqa: E402
 
 FRACTION = 0.13  # S03's first complete cycle ends at 2.01 s of 14 s: the first 1.82 s hold none
 

@@ -11,7 +11,9 @@ from gaitcast.errors import BundleError, ConfigError, DataError  # noqa: E402
 from gaitcast.training import loop  # noqa: E402
 from gaitcast.training.config import load_config  # noqa: E402
 from gaitcast.training.loop import TrainingError  # noqa: E402
-from gaitcast.training.run import load_run, predict, split_target, train_pipeline  # noqa: E402
+from gaitcast.training.predict import predict  # noqa: E402
+from gaitcast.training.run import split_target, train_pipeline  # noqa: E402
+from gaitcast.training.run_folder import load_run  # noqa: E402
 
 
 @pytest.fixture(scope="module")

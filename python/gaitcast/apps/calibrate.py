@@ -102,7 +102,7 @@ def _write_stats_only(bundle: Path, out: Path, man: dict, mean, std, prov: dict)
 def _finetune(run_path, walk_rec, mean, std, out_run: Path, epochs: int | None, log):
     """Step 3 of the bundle's run on the calibration walk; returns the saved run folder."""
     from gaitcast.training import pipeline as pl  # deferred: torch (train extra)
-    from gaitcast.training.run import load_run, save_run  # deferred: torch (train extra)
+    from gaitcast.training.run_folder import load_run, save_run  # deferred: torch (train extra)
     from gaitcast.training.steps import train_main  # deferred: torch (train extra)
     import torch  # deferred: torch (train extra)
 

@@ -74,7 +74,7 @@ def _config(plan: DemoPlan, model: str, target: str):
 
 def _offline(run, recs) -> dict:
     """Accuracy of a trained run on the held-out subject's test recordings (eqs. 10-12)."""
-    from gaitcast.training.run import held_out_accuracy  # deferred: torch (train extra)
+    from gaitcast.training.predict import held_out_accuracy  # deferred: torch (train extra)
     return held_out_accuracy(run, recs, recs)["model"]
 
 

@@ -52,7 +52,7 @@ def run(args) -> int:
         if not run_path or not Path(run_path).exists():
             raise BundleError(f"--engine torch needs the trained run: pass --run RUN (the bundle names {run_path!r})")
         from gaitcast.training.export import main_export_module, torch_functions  # deferred: torch (train extra)
-        from gaitcast.training.run import load_run  # deferred: torch (train extra)
+        from gaitcast.training.run_folder import load_run  # deferred: torch (train extra)
 
         r = load_run(run_path)
         timing = r.export_modules()[0] if man["models"].get("timing") else None

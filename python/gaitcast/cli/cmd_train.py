@@ -36,7 +36,9 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from gaitcast.training.config import load_config, parse_set, to_toml  # deferred: torch (train extra)
-    from gaitcast.training.run import held_out_accuracy, plan, split_target, train_pipeline  # deferred: torch (train extra)
+    from gaitcast.training.plan import plan  # deferred: torch (train extra)
+    from gaitcast.training.predict import held_out_accuracy  # deferred: torch (train extra)
+    from gaitcast.training.run import split_target, train_pipeline  # deferred: torch (train extra)
     over = parse_set(args.set)
     if args.model:
         over.setdefault("model", {})["name"] = args.model

@@ -18,7 +18,8 @@ from gaitcast.evaluation.store import Store
 from gaitcast.data.labels import gait_labels
 from gaitcast.data.windows import window_starts
 from gaitcast.evaluation import cell
-from gaitcast.training.run import load_run, predict
+from gaitcast.training.predict import predict
+from gaitcast.training.run_folder import load_run
 
 
 def convergence(store: Store) -> dict:

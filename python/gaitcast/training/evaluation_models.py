@@ -19,7 +19,8 @@ from gaitcast.evaluation.runner import WORKER_THREADS_ENV
 
 from gaitcast.errors import ConfigError
 from gaitcast.training.config import load_config, merge
-from gaitcast.training.run import predict, train_pipeline
+from gaitcast.training.predict import predict
+from gaitcast.training.run import train_pipeline
 
 
 def training_config(u: dict) -> dict:

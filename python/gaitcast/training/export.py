@@ -31,7 +31,7 @@ from gaitcast.bundle.quantize import (
 from gaitcast.training.models.encoder import SLOPE
 from gaitcast.training.models.proposed import GaitModelExport
 from gaitcast.training.models.encoder import Encoder
-from gaitcast.training.run import load_run
+from gaitcast.training.run_folder import load_run
 import copy
 import warnings
 

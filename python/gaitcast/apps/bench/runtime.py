@@ -173,7 +173,7 @@ def _cpp_hops(bundle, raw, hops: int):
 
 def run(args) -> int:
     from gaitcast.training.export import export_run  # deferred: torch (train extra)
-    from gaitcast.training.run import load_run  # deferred: torch (train extra)
+    from gaitcast.training.run_folder import load_run  # deferred: torch (train extra)
     if args.hops < 1 or args.ref_hops < 1:
         raise ConfigError("--hops and --ref-hops must be >= 1")
     if args.channels < 1:

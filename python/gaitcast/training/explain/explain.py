@@ -23,7 +23,8 @@ from gaitcast.errors import ConfigError, DataError
 from gaitcast.training.explain import deeplift, figures, shares
 from gaitcast.training.masking import mask_slices
 from gaitcast.training.pipeline import thin
-from gaitcast.training.run import load_run, predict
+from gaitcast.training.predict import predict
+from gaitcast.training.run_folder import load_run
 
 
 def _recordings(ds, run, key):
