@@ -134,6 +134,11 @@ def main(argv: list[str] | None = None) -> int:
                         disconnect_after_s=args.disconnect_after,
                         temp_rise=parse_temp_rise(args.temp_rise) if args.temp_rise else None,
                         seed=args.seed)
+        # Signals are caught from before the pty link exists (a caller may signal as soon as it sees
+        # the link): one that arrives while the device starts stops it as soon as it runs.
+        early: list[int] = []
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda signum, frame: early.append(signum))
         common = dict(duration_s=args.duration, status_line=args.status,
                       start_angle_deg=args.start_angle, target_log=args.target_log,
                       knee={"min_angle_deg": args.joint_min, "max_angle_deg": args.joint_max})
@@ -160,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
+    if early:
+        sim._stop.set()
     sim.run()  # in this thread: returns on a signal or --duration
     summary = sim.summary()
     print(format_summary(summary), flush=True)

@@ -32,7 +32,14 @@ def test_sigterm_then_restart(tmp_path):
         common = ["--bundle", str(BUNDLE), "--source", f"replay:{data}", "--sink", sim.sink_spec,
                   "--device-log", str(sim.target_log), "--quiet"]
         p = _gaitcast("run", *common, "--log", str(tmp_path / "s1"))
-        time.sleep(3.0)
+        # SIGTERM once targets flow (the log's rows), not after a fixed delay: start-up under load
+        # can take longer than any fixed delay.
+        csv_path, t_end = tmp_path / "s1" / "session.csv", time.monotonic() + 60
+        while time.monotonic() < t_end and p.poll() is None:
+            if csv_path.exists() and len(csv_path.read_text().splitlines()) > 10:
+                break
+            time.sleep(0.1)
+        assert p.poll() is None, p.communicate()[1]
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=30)
         assert p.returncode == 0, err

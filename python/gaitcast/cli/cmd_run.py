@@ -3,21 +3,14 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
-from gaitcast.errors import ConfigError
+from gaitcast.apps.online_run import run_online
 from gaitcast.link import parse_link_options
-from gaitcast.online.keep_awake import KeepAwake
 from gaitcast.online.report import write_report
-from gaitcast.online.session import OnlineSession
-from gaitcast.online.sinks import TargetSink
-from gaitcast.online.sources import open_source
 from gaitcast.online.steal_attribution import steal_note
-from gaitcast.runtime import Runtime
 from gaitcast.view.cli_args import add_view_option
 from gaitcast.view.launch import start_view
 from gaitcast.online.bus_summary import bus_line
-from gaitcast.online.zero import read_zero
 
 
 def register(sub) -> None:
@@ -104,47 +97,12 @@ def run(args) -> int:
 
 
 def _run(args, log: str) -> int:
-    rt = Runtime(args.bundle)
-    source = open_source(args.source, lsl_config=args.lsl_config)
-    Path(log).mkdir(parents=True, exist_ok=True)
-    sink = sim = awake = None
-    device_log = args.device_log
-    try:
-        spec = args.sink
-        if spec == "can:virtual" or spec.startswith("can:virtual:"):
-            # python-can's virtual bus lives inside one process: nothing outside this one could
-            # answer on it, so the simulated actuator runs here, on a thread.
-            from gaitcast.apps.simulator import InProcessCanSimulator  # deferred: the simulator, for can:virtual only
-
-            sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
-            spec = sim.sink_spec
-            device_log = device_log or str(sim.target_log)
-            print(f"run: can:virtual is in-process only: the exoskeleton simulator runs on channel "
-                  f"{sim.channel!r} in this process (its latency is not a separate device's; "
-                  f"use can:slcan over a pty for that)", flush=True)
-        opts = parse_link_options(args.link_option)
-        if args.zero:
-
-            opts = {**read_zero(args.zero), **opts}
-        sink = TargetSink(spec, can_log=f"{log}/can.log", **opts)
-        session = OnlineSession(rt, source, sink, log, duration_s=args.duration,
-                                margin_ms=args.margin_ms, device_log=device_log,
-                                realtime_priority=0 if args.no_realtime else 80,
-                                progress=None if args.quiet else (lambda line: print(line, flush=True)),
-                                meta={"command": " ".join(sys.argv)})
-        if args.keep_cpus_awake:
-            awake = KeepAwake().start()
-        print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "
-              f"{args.sink}; log {log}", flush=True)
-        s = session.run()
-    finally:
-        if awake is not None:
-            awake.stop()
-        if sink is not None:
-            sink.close()
-        if sim is not None:
-            sim.stop()
-        source.close()
+    s = run_online(args.bundle, args.source, args.sink, log, duration_s=args.duration, margin_ms=args.margin_ms,
+                   device_log=args.device_log, lsl_config=args.lsl_config,
+                   link_options=parse_link_options(args.link_option), zero_file=args.zero,
+                   realtime=not args.no_realtime, keep_cpus_awake=args.keep_cpus_awake,
+                   progress=None if args.quiet else (lambda line: print(line, flush=True)),
+                   meta={"command": " ".join(sys.argv)})
     print_summary(s)
     if args.report:
         write_report(log)
