@@ -11,7 +11,9 @@ from gaitcast.errors import BundleError, ConfigError, DataError  # noqa: E402
 from gaitcast.training import loop  # noqa: E402
 from gaitcast.training.config import load_config  # noqa: E402
 from gaitcast.training.loop import TrainingError  # noqa: E402
-from gaitcast.training.run import load_run, predict, split_target, train_pipeline  # noqa: E402
+from gaitcast.training.predict import predict  # noqa: E402
+from gaitcast.training.run import split_target, train_pipeline  # noqa: E402
+from gaitcast.training.run_folder import load_run  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +133,7 @@ def test_unknown_config_key_names_the_valid_ones():
     with pytest.raises(ConfigError, match=r"unknown table \[mian\]"):
         load_config(overrides={"mian": {"epochs": 3}})
     with pytest.raises(ConfigError, match="unknown switch"):
-        load_config(overrides={"model": {"variant": "A,D"}})
+        load_config(overrides={"model": {"variant": "A,X"}})
     with pytest.raises(ConfigError, match="needs A"):
         load_config(overrides={"model": {"variant": "B,C,R"}})
     for bad in (-1.0, float("nan"), float("inf")):

@@ -3,18 +3,14 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
-from gaitcast.errors import ConfigError
-from gaitcast.online.keep_awake import KeepAwake
+from gaitcast.apps.online_run import run_online
+from gaitcast.link import parse_link_options
 from gaitcast.online.report import write_report
-from gaitcast.online.session import OnlineSession
-from gaitcast.online.sinks import TargetSink
-from gaitcast.online.sources import open_source
 from gaitcast.online.steal_attribution import steal_note
-from gaitcast.runtime import Runtime
 from gaitcast.view.cli_args import add_view_option
 from gaitcast.view.launch import start_view
+from gaitcast.online.bus_summary import bus_line
 
 
 def register(sub) -> None:
@@ -51,22 +47,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _link_options(items) -> dict:
-    out = {}
-    for it in items:
-        k, sep, v = it.partition("=")
-        if not sep or not k:
-            raise ConfigError(f"--link-option {it!r}: write KEY=VALUE, e.g. profile=cubemars_v3")
-        try:
-            out[k] = int(v)
-        except ValueError:
-            try:
-                out[k] = float(v)
-            except ValueError:
-                out[k] = v
-    return out
-
-
 def print_summary(s: dict, out=sys.stdout) -> None:
     def f(v, nd=2):
         return "n/a" if v is None or v != v else f"{v:.{nd}f}"
@@ -96,7 +76,6 @@ def print_summary(s: dict, out=sys.stdout) -> None:
     if "host_steal_ms" in c:
         loop_cpu = f", {c['loop_cpu_steal_ms']:g} ms of it on the loop's CPU" if "loop_cpu_steal_ms" in c else ""
         print(f"  hypervisor steal during the session: {c['host_steal_ms']:g} ms{loop_cpu}", file=out)
-    from gaitcast.online.bus_summary import bus_line
 
     if (line := bus_line(s)) is not None:
         print(line, file=out)
@@ -118,48 +97,12 @@ def run(args) -> int:
 
 
 def _run(args, log: str) -> int:
-    rt = Runtime(args.bundle)
-    source = open_source(args.source, lsl_config=args.lsl_config)
-    Path(log).mkdir(parents=True, exist_ok=True)
-    sink = sim = awake = None
-    device_log = args.device_log
-    try:
-        spec = args.sink
-        if spec == "can:virtual" or spec.startswith("can:virtual:"):
-            # python-can's virtual bus lives inside one process: nothing outside this one could
-            # answer on it, so the simulated actuator runs here, on a thread.
-            from gaitcast.apps.simulator import InProcessCanSimulator  # deferred: the simulator, for can:virtual only
-
-            sim = InProcessCanSimulator(Path(log) / "device", channel=spec[len("can:virtual:"):] or "gaitcast")
-            spec = sim.sink_spec
-            device_log = device_log or str(sim.target_log)
-            print(f"run: can:virtual is in-process only: the exoskeleton simulator runs on channel "
-                  f"{sim.channel!r} in this process (its latency is not a separate device's; "
-                  f"use can:slcan over a pty for that)", flush=True)
-        opts = _link_options(args.link_option)
-        if args.zero:
-            from gaitcast.online.zero import read_zero
-
-            opts = {**read_zero(args.zero), **opts}
-        sink = TargetSink(spec, can_log=f"{log}/can.log", **opts)
-        session = OnlineSession(rt, source, sink, log, duration_s=args.duration,
-                                margin_ms=args.margin_ms, device_log=device_log,
-                                realtime_priority=0 if args.no_realtime else 80,
-                                progress=None if args.quiet else (lambda line: print(line, flush=True)),
-                                meta={"command": " ".join(sys.argv)})
-        if args.keep_cpus_awake:
-            awake = KeepAwake().start()
-        print(f"run: {source.name} ({len(source.channels)} ch at {source.fs:g} Hz) -> {args.bundle} -> "
-              f"{args.sink}; log {log}", flush=True)
-        s = session.run()
-    finally:
-        if awake is not None:
-            awake.stop()
-        if sink is not None:
-            sink.close()
-        if sim is not None:
-            sim.stop()
-        source.close()
+    s = run_online(args.bundle, args.source, args.sink, log, duration_s=args.duration, margin_ms=args.margin_ms,
+                   device_log=args.device_log, lsl_config=args.lsl_config,
+                   link_options=parse_link_options(args.link_option), zero_file=args.zero,
+                   realtime=not args.no_realtime, keep_cpus_awake=args.keep_cpus_awake,
+                   progress=None if args.quiet else (lambda line: print(line, flush=True)),
+                   meta={"command": " ".join(sys.argv)})
     print_summary(s)
     if args.report:
         write_report(log)

@@ -18,8 +18,8 @@ def register(sub) -> None:
     add_format_arg(p)
     p.add_argument("--out", required=True, help="run folder to write (created)")
     p.add_argument("--config", help="TOML file overriding training/defaults.toml")
-    p.add_argument("--model", help="proposed, stcnn (baseline), lstm, tcn, transformer, timesnet, adabn")
-    p.add_argument("--variant", help="switches of the proposed model, e.g. A,B,C or A,C or none")
+    p.add_argument("--model", help="proposed, stcnn (baseline), lstm, tcn, transformer, timesnet, adabn, envelope")
+    p.add_argument("--variant", help="switches of the proposed model, e.g. A,B,C or A,C or none; gaitcast adds R, D, U, S (docs/model.md)")
     p.add_argument("--epochs", type=int, help="epochs of steps 1 and 2 (early stopping still applies)")
     p.add_argument("--seed", type=int, help="random seed (runs are deterministic for a seed on CPU)")
     p.add_argument("--target", help="subject to hold out and fine-tune on (step 3)")
@@ -36,7 +36,9 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from gaitcast.training.config import load_config, parse_set, to_toml  # deferred: torch (train extra)
-    from gaitcast.training.run import held_out_accuracy, plan, split_target, train_pipeline  # deferred: torch (train extra)
+    from gaitcast.training.plan import plan  # deferred: torch (train extra)
+    from gaitcast.training.predict import held_out_accuracy  # deferred: torch (train extra)
+    from gaitcast.training.run import split_target, train_pipeline  # deferred: torch (train extra)
     over = parse_set(args.set)
     if args.model:
         over.setdefault("model", {})["name"] = args.model

@@ -15,86 +15,19 @@ Run folder layout (docs/model.md, "Run folder"):
 """
 from __future__ import annotations
 
-import hashlib
-import json
-import os
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from gaitcast.data.labels import angle_on_emg_timeline
-from gaitcast.metrics import accuracy
-from gaitcast.errors import BundleError, ConfigError, DataError
-from gaitcast import dsp
-from gaitcast.data.windows import WindowSpec, window_starts, window_view
-from gaitcast.dsp import ChainDesign
+from gaitcast.errors import ConfigError, DataError
 from gaitcast.evaluation.protocols import slice_recording
 from gaitcast.training import pipeline as pl
 from gaitcast.training.config import load_config, model_name, to_toml, validate, window_spec
-from gaitcast.training.masking import activation_filter, mask_slices
-from gaitcast.training.models import Variant, build_model
+from gaitcast.training.models import build_model
 from gaitcast.training.models.adabn import adapt_batchnorm
-from gaitcast.training.models.proposed import GaitModelExport
-from gaitcast.training.models.timing import TimingExport, TimingPredictor
-from gaitcast.training.pipeline import head, pooled_stats
+from gaitcast.training.pipeline import head
 from gaitcast.training.steps import SOURCE_BN_WINDOWS, epoch_batches, train_main, train_timing
-import gaitcast
-
-RUN_SCHEMA = 1
-RUN_MASK_KEY = "__run__"
-
-
-@dataclass
-class TrainedRun:
-    config: dict
-    channels: tuple[str, ...]
-    fs: float
-    spec: object                       # gaitcast.data.windows.WindowSpec
-    design: object                     # gaitcast.dsp.ChainDesign
-    stats: dict                        # subject -> (mean (C,), std (C,))
-    masks: dict                        # subject -> (bins, C)
-    model: object                      # torch module (eval mode)
-    timing: object | None              # TimingPredictor or None
-    target: str | None = None          # the fine-tuned subject, if any
-    mask: np.ndarray | None = None     # the run's mask (target's, or training average)
-    steps: dict = field(default_factory=dict)
-    path: Path | None = None
-    warnings: list = field(default_factory=list)   # what the run did differently from the usual steps
-    mask_source: str | None = None     # where the run's mask came from: calibration, training-average, given
-
-    @property
-    def window_length(self) -> int:
-        return self.spec.samples(self.fs)[0]
-
-    @property
-    def mean(self) -> np.ndarray:
-        return self.stats_for(self.target)[0]
-
-    @property
-    def std(self) -> np.ndarray:
-        return self.stats_for(self.target)[1]
-
-    def stats_for(self, subject):
-        if subject is not None and subject in self.stats:
-            return self.stats[subject]
-        return pooled_stats(self.stats)
-
-    def mask_for(self, subject):
-        if subject is not None and subject in self.masks:
-            return self.masks[subject]
-        if self.mask is not None:
-            return self.mask
-        return np.mean(np.stack(list(self.masks.values())), axis=0)
-
-    @property
-    def uses_filter(self) -> bool:
-        return bool(getattr(self.model, "activation_filter", False))
-
-    def export_modules(self):
-        """(timing module or None, main module) with the exporter's exact outputs (see models)."""
-        return (TimingExport(self.timing).eval() if self.timing is not None else None,
-                GaitModelExport(self.model).eval())
+from gaitcast.training.run_folder import TrainedRun, fingerprint, save_run
 
 
 def split_target(dataset, target: str, cfg: dict):
@@ -246,7 +179,7 @@ def train_pipeline(train_recordings, calib_recordings=(), config: dict | None = 
 def _res(r, n_windows: int, batch_size: int) -> dict:
     per_epoch = len(epoch_batches(n_windows, batch_size, None, False))
     return {"best_val": r.best_val, "best_epoch": r.best_epoch + 1, "epochs_run": r.epochs_run,
-            "stopped_early": r.stopped_early, "windows": n_windows,
+            "stopped_early": r.stopped_early, "windows": n_windows, "schedule": r.schedule,
             "optimizer_steps": per_epoch * (r.best_epoch + 1), "optimizer_steps_run": per_epoch * r.epochs_run}
 
 
@@ -295,215 +228,3 @@ def _finetune(model, ca_items, spec, fs, subjects, vf, cap, masks_t, scaler, ang
     res = train_main(model, cal_tr, cal_va, masks_t, scaler, cfg, timing, out, resume, progress, "finetune",
                      log, angle_only=angle_only, angle_scaler=angle_scaler)
     return dict(_res(res, len(cal_tr), int(cfg["optim"]["batch_size"])), labels=labels)
-
-
-def fingerprint(recordings) -> str:
-    h = hashlib.sha256()
-    for r in recordings:
-        h.update(r.key.encode())
-        h.update(np.ascontiguousarray(r.emg[:: max(1, r.emg.shape[0] // 4096)]).tobytes())
-        h.update(np.ascontiguousarray(r.angle[:: max(1, r.angle.size // 4096)]).tobytes())
-    return h.hexdigest()[:16]
-
-
-def save_run(run: TrainedRun, out, data_fingerprint: str = "") -> None:
-    import torch  # deferred: torch (train extra)
-
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(to_toml(run.config))
-    torch.save(run.model.state_dict(), out / "model.pt")
-    if run.timing is not None:
-        torch.save(run.timing.state_dict(), out / "timing.pt")
-    (out / "filter.json").write_text(json.dumps(run.design.to_dict(), indent=1) + "\n")
-    arrays = {f"subject:{s}": m for s, m in run.masks.items()}
-    if run.mask is not None:
-        arrays[RUN_MASK_KEY] = run.mask
-    np.savez(out / "masks.npz", **arrays)
-    L, S, H = run.spec.samples(run.fs)
-    meta = {
-        "schema": RUN_SCHEMA, "gaitcast_version": gaitcast.__version__,
-        "channels": list(run.channels), "fs": run.fs,
-        "window": {"window_s": run.spec.window_s, "stride_s": run.spec.stride_s, "horizon_s": run.spec.horizon_s,
-                   "length": L, "stride": S, "horizon": H},
-        "model": {"name": model_name(run.config), "variant": str(run.config["model"]["variant"]),
-                  "decouple": bool(getattr(run.model, "decouple", False)),
-                  "predict_activation": bool(getattr(run.model, "predict_activation", False)),
-                  "activation_filter": run.uses_filter,
-                  "outputs": list(getattr(run.model, "outputs", ("angle",))),
-                  "target_mean": run.model.target_mean.tolist(), "target_std": run.model.target_std.tolist()},
-        "target": run.target,
-        "normalisation": {"subjects": {s: {"mean": m.tolist(), "std": sd.tolist()} for s, (m, sd) in run.stats.items()},
-                          "run": {"mean": run.mean.tolist(), "std": run.std.tolist()}},
-        "steps": run.steps, "warnings": list(run.warnings), "mask_source": run.mask_source,
-        "data_fingerprint": data_fingerprint,
-    }
-    tmp = out / "run.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=1) + "\n")
-    os.replace(tmp, out / "run.json")
-
-
-def load_run(path) -> TrainedRun:
-    """Everything a later step needs from a finished run folder (models in eval mode)."""
-    import torch  # deferred: torch (train extra)
-
-
-    p = Path(path)
-    need = ["run.json", "config.toml", "model.pt", "filter.json", "masks.npz"]
-    missing = [n for n in need if not (p / n).is_file()]
-    if missing:
-        raise BundleError(f"{p} is not a finished run folder: missing {', '.join(missing)}; run "
-                          "`gaitcast train` to the end (or with --resume)")
-    meta = json.loads((p / "run.json").read_text())
-    if meta.get("schema") != RUN_SCHEMA:
-        raise BundleError(f"{p}/run.json has schema {meta.get('schema')}, this gaitcast reads {RUN_SCHEMA}")
-    cfg = load_config(p / "config.toml")
-    w = meta["window"]
-    spec = WindowSpec(w["window_s"], w["stride_s"], w["horizon_s"])
-    channels, fs = tuple(meta["channels"]), float(meta["fs"])
-    L = int(w["length"])
-    model = build_model(meta["model"]["name"], len(channels), L, meta["model"]["variant"])
-    model.load_state_dict(torch.load(p / "model.pt", weights_only=True))
-    model.eval()
-    timing = None
-    if (p / "timing.pt").is_file():
-        timing = TimingPredictor(len(channels), L)
-        timing.load_state_dict(torch.load(p / "timing.pt", weights_only=True))
-        timing.eval()
-    elif meta["model"]["activation_filter"]:
-        raise BundleError(f"{p}: the variant uses the activation filter but timing.pt is missing")
-    with np.load(p / "masks.npz") as z:
-        masks = {k.split(":", 1)[1]: z[k] for k in z.files if k.startswith("subject:")}
-        run_mask = z[RUN_MASK_KEY] if RUN_MASK_KEY in z.files else None
-    stats = {s: (np.asarray(v["mean"]), np.asarray(v["std"])) for s, v in meta["normalisation"]["subjects"].items()}
-    design = ChainDesign.from_dict(json.loads((p / "filter.json").read_text()))
-    return TrainedRun(cfg, channels, fs, spec, design, stats, masks, model, timing, meta.get("target"),
-                      run_mask, meta.get("steps", {}), p, list(meta.get("warnings", [])), meta.get("mask_source"))
-
-
-def predict(run: TrainedRun, recording, starts=None, subject=None, batch: int = 256) -> dict:
-    """Per-window predictions for a recording. `starts`: window start samples (default: every stride,
-    windows fully inside the recording). Stats and mask: the recording's subject's from the run (or
-    `subject`'s), else the run's own. Returns arrays (N,): starts, label_index, angle, and for
-    decoupled models pattern, mu, sigma; phase_start, phase_end when the timing predictor is used."""
-    import torch  # deferred: torch (train extra)
-
-
-    if tuple(recording.channels) != tuple(run.channels):
-        raise DataError(f"recording {recording.key} has channels {list(recording.channels)}; the model was "
-                        f"trained on {list(run.channels)} (same names, same order)")
-    if recording.emg_fs != run.fs:
-        raise DataError(f"recording {recording.key} is at {recording.emg_fs:g} Hz, the model at {run.fs:g} Hz")
-    L, S, H = run.spec.samples(run.fs)
-    n = recording.emg.shape[0]
-    starts = window_starts(n, run.fs, run.spec) if starts is None else np.asarray(starts, np.int64)
-    if starts.size and (starts.min() < 0 or starts.max() + L > n):
-        raise DataError(f"window starts must lie in [0, {n - L}] for {recording.key}")
-    who = subject or recording.subject
-    mean, std = run.stats_for(who)
-    z = dsp.preprocess(recording.emg, run.design, mean, std)
-    view = window_view(z, L)
-    mask = torch.from_numpy(np.asarray(run.mask_for(who), np.float32))[None]
-    res = {k: [] for k in ("angle", "pattern", "mu", "sigma", "phase_start", "phase_end")}
-    model, timing = run.model, run.timing
-    model.eval()
-    with torch.no_grad():
-        for i in range(0, starts.size, batch):
-            x = torch.from_numpy(np.ascontiguousarray(view[starts[i:i + batch]], dtype=np.float32))
-            if run.uses_filter and timing is not None:
-                ph = timing.phases(x).double()
-                sl = mask_slices(mask, np.zeros(x.shape[0], np.int64), ph[:, 0], ph[:, 1], L)
-                x = activation_filter(x, sl)
-                res["phase_start"].append(ph[:, 0].numpy())
-                res["phase_end"].append(ph[:, 1].numpy())
-            out = model.denormalise(model(x))
-            for k, v in out.items():
-                res[k].append(v.double().numpy())
-    pred = {k: np.concatenate(v) for k, v in res.items() if v}
-    pred["starts"] = starts
-    pred["label_index"] = starts + L - 1 + H
-    return pred
-
-
-def plan(train_recordings, calib_recordings=(), config: dict | None = None) -> dict:
-    """What `train_pipeline` would do, without preprocessing or training: subjects, recordings,
-    windows per step (the same labels, validation split and `data.max_windows` cap), batches per
-    epoch, epochs and optimizer steps at most. Cheap (labels only), for `gaitcast train --dry-run`."""
-    cfg = config if config is not None else load_config()
-    validate(cfg)
-    train_recordings, calib_recordings = list(train_recordings), list(calib_recordings or ())
-    channels, fs = pl.check_compatible(train_recordings + calib_recordings)
-    spec = window_spec(cfg)
-    L, _, H = spec.samples(fs)
-    d = cfg["data"]
-    vf, cap = float(d["val_fraction"]), int(d["max_windows"])
-
-    def count(recs, which, frac, angle_only_ok=False):
-        n = 0
-        for r in recs:
-            lab = pl.prepare_labels(r, angle_only_ok)
-            st = window_starts(r.emg.shape[0], fs, spec, lab.valid)
-            if which != "all":
-                tr, va = pl.split_starts(st, r.emg.shape[0], L, H, frac)
-                st = tr if which == "train" else va
-            n += pl.thin(np.arange(st.size), cap).size
-        return n
-
-    name = model_name(cfg)
-    bs = int(cfg["optim"]["batch_size"])
-    n_tr, n_va = count(train_recordings, "train", vf), count(train_recordings, "val", vf)
-    uses_c = name == "proposed" and Variant.parse(cfg["model"]["variant"]).C
-    steps, notes = {}, []
-
-    def step(key, n_train, n_val, epochs):
-        nb = len(epoch_batches(n_train, bs, None, False)) if n_train else 0
-        steps[key] = {"train_windows": n_train, "val_windows": n_val, "batches_per_epoch": nb,
-                      "epochs": epochs, "optimizer_steps_max": nb * epochs}
-    if uses_c:
-        step("timing", n_tr, n_va, int(cfg["timing"]["epochs"]))
-    step("main", n_tr, n_va, int(cfg["main"]["epochs"]))
-    if calib_recordings and int(cfg["finetune"]["epochs"]) > 0:
-        if name == "adabn":
-            L_, S, _ = spec.samples(fs)
-            n = sum(max(0, (r.emg.shape[0] - L_) // S + 1) for r in calib_recordings)
-            steps["finetune"] = {"adabn_windows": n}
-        elif (cycles := sum(pl.prepare_labels(r, True).n_cycles for r in calib_recordings)) < \
-                (need := int(cfg["finetune"]["min_cycles"])):
-            steps["finetune"] = {"skipped": True, "cycles": cycles, "min_cycles": need}
-            notes.append(f"finetune: the calibration part holds {cycles} complete gait cycle(s), fewer than "
-                         f"finetune.min_cycles = {need}; step 3 would be skipped and the offline model kept")
-        else:
-            c_tr = count(calib_recordings, "train", vf, True)
-            c_va = count(calib_recordings, "val", vf, True)
-            if c_tr < 2:
-                c_tr, c_va = count(calib_recordings, "all", 0.0, True), 0
-            step("finetune", c_tr, c_va, int(cfg["finetune"]["epochs"]))
-    few = [k for k in ("timing", "main") if k in steps and steps[k]["optimizer_steps_max"] < 30]
-    return {"model": name, "variant": str(cfg["model"]["variant"]) if name == "proposed" else None,
-            "channels": list(channels), "fs": fs, "window": {"length": L, "horizon": H},
-            "subjects": list(dict.fromkeys(r.subject for r in train_recordings)),
-            "training_recordings": len(train_recordings),
-            "target": calib_recordings[0].subject if calib_recordings else None,
-            "calibration_recordings": [r.key for r in calib_recordings],
-            "batch_size": bs, "steps": steps,
-            "warnings": [f"{k}: at most {steps[k]['optimizer_steps_max']} optimizer steps (batch {bs}); "
-                         "a network is far from trained after so few (docs/model.md, \"AdaBN\" and "
-                         "\"Timing predictor\")" for k in few] + notes}
-
-
-def held_out_accuracy(run: TrainedRun, recordings, train_recordings) -> dict:
-    """RMSE, NRMSE and R² (eqs. 10-12) of a trained run on held-out recordings, and of the mean
-    predictor (the training recordings' mean angle: the floor a model must beat) on the same windows."""
-    p_all, t_all = [], []
-    for rec in recordings:
-        pr = predict(run, rec)
-        truth = angle_on_emg_timeline(rec)
-        ok = pr["label_index"] < truth.size
-        p_all.append(pr["angle"][ok])
-        t_all.append(truth[pr["label_index"][ok]])
-    pred = np.concatenate(p_all) if p_all else np.zeros(0)
-    true = np.concatenate(t_all) if t_all else np.zeros(0)
-    train_mean = float(np.nanmean(np.concatenate([angle_on_emg_timeline(r) for r in train_recordings])))
-    return {"model": accuracy(pred, true), "mean_predictor": accuracy(np.full_like(true, train_mean), true),
-            "n_windows": int(true.size)}
