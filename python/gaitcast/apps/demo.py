@@ -49,8 +49,8 @@ class DemoPlan:
 # Both plans train on small batches with the cosine schedule annealed within the run: with the paper's
 # batch of 512 and 20-epoch period a demo made 2-3 optimizer steps per epoch at a nearly constant LR,
 # and both models stayed near the mean angle (R2 0.38 held out and on training data alike: under-
-# trained, not shifted). Batch 32 costs the same CPU per window and gives ~16x the steps. Quick:
-# R2 0.95 (proposed) and 0.94 (baseline) on the held-out subject, README has the run.
+# trained, not shifted). Batch 32 costs the same CPU per window and gives ~16x the steps
+# (the README's demo section has a run's accuracy and times).
 QUICK = DemoPlan(subjects=4, speeds=(3.0,), trials=2, duration_s=30.0, timing_epochs=3, main_epochs=8,
                  finetune_epochs=2, max_windows=160, stream_s=20.0, batch_size=32, cosine_period=8)
 # Sized to finish in about 6-8 minutes on a loaded 2-core machine (docs/online.md has timings).
