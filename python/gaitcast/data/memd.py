@@ -43,10 +43,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded
-from scipy.signal import resample_poly
-from scipy.sparse import csr_matrix
-from scipy.special import ndtri
 
 from gaitcast.data.labels import gait_labels
 from gaitcast.data.masks import cycle_bins, rectified as rectify
@@ -78,6 +74,7 @@ def hammersley(k: int, dim: int) -> np.ndarray:
 
 def sphere_directions(k: int, n: int) -> np.ndarray:
     """(k, n) unit vectors, evenly spread over the sphere S^(n-1) (see the module docstring)."""
+    from scipy.special import ndtri  # deferred: scipy (MEMD only; the runtime needs no scipy)
 
     if n < 1 or k < 2:
         raise ConfigError(f"need n >= 1 channels and k >= 2 directions, got n={n}, k={k}")
@@ -133,6 +130,8 @@ def _envelope_sum(knots: list, h: np.ndarray, dirs: np.ndarray, t_end: int):
     All blocks are solved as one banded (tridiagonal, block-diagonal) system, and since a spline is
     linear in its knot values and second derivatives, the sum over blocks is one sparse (T, 2N)
     matrix product: no (K, T, n) array of single envelopes is ever formed."""
+    from scipy.linalg import solve_banded  # deferred: scipy (MEMD only; the runtime needs no scipy)
+    from scipy.sparse import csr_matrix  # deferred: scipy (MEMD only; the runtime needs no scipy)
 
     sizes = np.array([k[0].size for k in knots])
     off = np.concatenate([[0], np.cumsum(sizes)])
@@ -284,6 +283,7 @@ MASK_FS = 25.0  # Hz: the rectified EMG is low-passed and resampled to this rate
 def envelope_signal(rectified: np.ndarray, fs: float, target_fs: float = MASK_FS):
     """The rectified EMG (n, C) low-passed and resampled to ~target_fs (polyphase, anti-aliased):
     the activation content is far below 12 Hz, and MEMD's cost grows with the length."""
+    from scipy.signal import resample_poly  # deferred: scipy (MEMD only; the runtime needs no scipy)
 
     r = np.asarray(rectified, np.float64)
     down = max(1, int(round(fs / target_fs)))
