@@ -21,6 +21,9 @@ namespace {
 // Runtime flag bits (docs/bundle.md): any of these means the prediction is not from a clean window.
 constexpr std::uint32_t kNotClean = 4 | 8 | 16 | 32 | 64 | 128;
 constexpr std::uint32_t kHeldFlag = 8;
+// The runtime's flags go to the session log only: protocol v1 reserves SET_TARGET's flags byte
+// ("send 0", docs/protocol.md §2), as gaitcast run's sink does.
+constexpr std::uint8_t kWireFlags = 0;
 constexpr int kReportedFaults = 1 | 8 | 16 | 32;  // clamp bits are routine, reported through counters
 
 const char* device_state_name(int s) {
@@ -201,7 +204,7 @@ void Session::on_prediction(const Prediction& p) {
         state_ = HostState::kRun;
         hold_since_ = 0;
       }
-      send(row, angle, flags);
+      send(row, angle);
     } else {
       row.action = "safe";
       counters_["not_sent_safe"] += 1;
@@ -228,7 +231,7 @@ void Session::on_prediction(const Prediction& p) {
   finish(std::move(row));
 }
 
-void Session::send(Row& row, double angle, std::uint32_t flags) {
+void Session::send(Row& row, double angle) {
   const double vel = last_angle_ ? (angle - *last_angle_) / (static_cast<double>(period_us_) / 1e6) : 0.0;
   const auto t_emg = static_cast<std::uint32_t>(*row.t_arrival_us);
   row.t_emg = t_emg;
@@ -236,7 +239,7 @@ void Session::send(Row& row, double angle, std::uint32_t flags) {
   std::int64_t t_w;
   try {
     std::lock_guard<std::mutex> g(link_mu_);
-    seq = link_.send_target(angle, vel, t_emg, static_cast<std::uint8_t>(flags & 0xFF));
+    seq = link_.send_target(angle, vel, t_emg, kWireFlags);
     t_w = now_us();
   } catch (const std::exception& e) {  // a broken port: the device is lost, the policy takes over
     row.action = "safe";
@@ -591,7 +594,7 @@ bool Session::send_probe(double angle) {
   try {
     std::lock_guard<std::recursive_mutex> g(mu_);  // the telemetry thread matches only once the seq is known
     std::lock_guard<std::mutex> lg(link_mu_);
-    probe_seqs_.insert(link_.send_target(angle, 0.0, static_cast<std::uint32_t>(now_us()), kHeldFlag));
+    probe_seqs_.insert(link_.send_target(angle, 0.0, static_cast<std::uint32_t>(now_us()), kWireFlags));
     return true;
   } catch (const std::exception& e) {
     event("angle_probe_failed", {{"error", e.what()}});
@@ -608,7 +611,7 @@ void Session::send_hold() {
   row.t_emg = t;
   try {
     std::lock_guard<std::mutex> g(link_mu_);
-    row.seq = link_.send_target(*last_angle_, 0.0, t, kHeldFlag);
+    row.seq = link_.send_target(*last_angle_, 0.0, t, kWireFlags);
     row.t_written_us = now_us();
   } catch (const std::exception& e) {
     state_ = HostState::kLost;

@@ -59,7 +59,7 @@ class Session {
   void event(const std::string& kind, nlohmann::json detail = nlohmann::json::object());
   void finish(Row row);
   void on_prediction(const Prediction& p);
-  void send(Row& row, double angle, std::uint32_t flags);
+  void send(Row& row, double angle);  // the row keeps the runtime's flags; the wire gets 0
   void send_hold();
   bool send_probe(double angle);
   void telemetry_loop();

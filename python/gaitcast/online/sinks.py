@@ -89,9 +89,11 @@ class TargetSink:
             return self.link.get_status(timeout_s)
 
     def send(self, angle_deg: float, velocity_dps: float, t_emg_us: int, flags: int) -> tuple[int, int]:
-        """Send one target; returns (seq, host time the frame was written)."""
+        """Send one target; returns (seq, host time the frame was written). `flags` (the runtime's)
+        stay in the session log: protocol v1 reserves the frame's flags byte, so 0 goes out
+        (docs/protocol.md §2; tests/rt/test_rt_doc_device.py)."""
         with self._lock:
-            seq = self.link.send_target(angle_deg, velocity_dps, t_emg_us & 0xFFFFFFFF, flags)
+            seq = self.link.send_target(angle_deg, velocity_dps, t_emg_us & 0xFFFFFFFF, 0)
             return int(seq), host_us()
 
     def poll(self) -> list[Reply]:
