@@ -6,7 +6,7 @@ target_include_directories(gaitcast_rt_parts PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(gaitcast_rt_parts PUBLIC nlohmann_json::nlohmann_json PRIVATE gaitcast_warnings)
 
 add_executable(gaitcast-rt
-  main.cpp open.cpp session.cpp session_summary.cpp serial_port.cpp uart_link.cpp can_bus.cpp can_link.cpp
+  main.cpp open.cpp preflight.cpp session.cpp session_summary.cpp serial_port.cpp uart_link.cpp can_bus.cpp can_link.cpp
   replay_source.cpp raw_source.cpp)
 target_link_libraries(gaitcast-rt PRIVATE gaitcast_rt_parts gaitcast_core gaitcast_firmware gaitcast_warnings)
 

@@ -10,6 +10,7 @@
 #include "args.hpp"
 #include "gaitcast/runtime.hpp"
 #include "open.hpp"
+#include "preflight.hpp"
 #include "session.hpp"
 
 namespace {
@@ -76,7 +77,8 @@ int main(int argc, char** argv) {
     std::strftime(b, sizeof b, "runs/session-%Y%m%d-%H%M%S", std::localtime(&t));
     log = b;
   }
-  // Each check before anything is enabled: bundle (hashes), source (channels, rate), device.
+  // Each check before anything is enabled: bundle (hashes), source (channels, rate), device (it
+  // answers; UART: it holds the bundle's limits, read back).
   std::unique_ptr<gaitcast::Runtime> rt;
   try {
     rt = gaitcast::Runtime::open(args.bundle, args.ort);
@@ -104,6 +106,13 @@ int main(int argc, char** argv) {
     link = open_link(sink, args.link_options, args.timeout_ms / 1000.0, can_log);
   } catch (const std::exception& e) {
     return refuse(std::string("the device does not answer or cannot be opened: ") + e.what());
+  }
+  if (auto* uart = dynamic_cast<UartLink*>(link.get())) {
+    try {
+      write_limits(*uart, rt->bundle().safety);
+    } catch (const std::exception& e) {
+      return refuse(e.what());
+    }
   }
   try {
     SessionConfig cfg;

@@ -167,6 +167,17 @@ DeviceStatus UartLink::status_request(std::uint8_t cmd) {
   return {s.state, s.faults, s.rx_crc_errors, s.rx_frame_errors};
 }
 
+gc_host_config_t UartLink::write_config(std::uint16_t watchdog_ms, double min_deg, double max_deg,
+                                        double max_rate_dps) {
+  std::uint8_t p[GC_LEN_CONFIG];
+  gc_host_pack_config(watchdog_ms, min_deg, max_deg, max_rate_dps, p);
+  request(GC_CMD_SET_CONFIG, p, sizeof p, GC_CMD_CONFIG);
+  const gc_frame_t f = request(GC_CMD_GET_CONFIG, nullptr, 0, GC_CMD_CONFIG);
+  gc_host_config_t c;
+  if (gc_host_parse_config(&f, &c) != 0) throw LinkError("device sent a malformed CONFIG");
+  return c;
+}
+
 DeviceStatus UartLink::enable() {
   outstanding_.clear();
   return status_request(GC_CMD_ENABLE);

@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "gc_frame.h"
+#include "gc_host.h"
 #include "link.hpp"
 #include "serial_port.hpp"
 
@@ -20,6 +21,8 @@ class UartLink : public Link {
   DeviceStatus disable() override;
   DeviceStatus clear_faults() override;
   DeviceStatus get_status() override;
+  // SET_CONFIG (IDLE only), then GET_CONFIG: what the device holds after the write.
+  gc_host_config_t write_config(std::uint16_t watchdog_ms, double min_deg, double max_deg, double max_rate_dps);
   std::uint16_t send_target(double angle_deg, double velocity_dps, std::uint32_t t_emg_us,
                             std::uint8_t flags) override;
   std::vector<Telemetry> poll() override;

@@ -27,6 +27,8 @@ NAMES = {PING: "PING", ENABLE: "ENABLE", DISABLE: "DISABLE", CLEAR_FAULTS: "CLEA
          GET_STATUS: "GET_STATUS", SET_TARGET: "SET_TARGET", GET_CONFIG: "GET_CONFIG", SET_CONFIG: "SET_CONFIG"}
 # exact payload sizes, else NACK 2
 SIZES = {PING: 4, ENABLE: 0, DISABLE: 0, CLEAR_FAULTS: 0, GET_STATUS: 0, SET_TARGET: 11, GET_CONFIG: 0, SET_CONFIG: 8}
+WATCHDOG_TRIP = 0x100        # not a command: marks in `received` where the watchdog took ACTIVE to SAFE
+NAMES[WATCHDOG_TRIP] = "WATCHDOG_TRIP"
 IDLE, ACTIVE, SAFE, FAULT = 0, 1, 2, 3
 BIT_WATCHDOG, BIT_JOINT, BIT_RATE, BIT_LINK = 1, 2, 4, 8
 
@@ -77,14 +79,13 @@ class Config:
 class DocDevice:
     """Serve protocol v1 on a pty; `path` is the port a host opens."""
     start_angle_deg: float = 20.0
-    watchdog_ms: int = 150      # §2's default; a test on a loaded machine may start with more
     received: list[Received] = field(default_factory=list)
     crc_errors: int = 0
     frame_errors: int = 0
     garbage_bytes: int = 0
 
     def __post_init__(self):
-        self.cfg = Config(watchdog_ms=self.watchdog_ms)
+        self.cfg = Config()
         self.state = IDLE
         self.faults = 0
         self.rx_ok = 0
@@ -139,6 +140,7 @@ class DocDevice:
             since = (self.tick_us - self.last_accept_us) & 0xFFFFFFFF
             if since > self.cfg.watchdog_ms * 1000:
                 self.state, self.faults = SAFE, self.faults | BIT_WATCHDOG
+                self.received.append(Received(self.tick_us, WATCHDOG_TRIP, b"", 0))
 
     # -- §5: the decoder ----------------------------------------------------------------------
     def _decode(self, now: int):

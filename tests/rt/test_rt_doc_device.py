@@ -5,9 +5,12 @@ What must match, and why:
 - Every frame either host writes is valid by the document: the device counts no CRC, frame or
   garbage bytes, and no command is refused as unknown (NACK 1) or of the wrong size (NACK 2).
 - The SET_TARGET `flags` byte is 0: §2 reserves it in v1 ("send 0").
+- Both write the bundle's limits with the same SET_CONFIG before the first ENABLE.
 - The session's command skeleton is the same: the commands that change the device's state, in
-  order, each run of SET_TARGET collapsed to one (CLEAR_FAULTS, ENABLE, targets, DISABLE): the
-  safety protocol must not depend on which host runs. Queries (GET_STATUS, GET_CONFIG, PING)
+  order, each run of SET_TARGET collapsed to one (SET_CONFIG, CLEAR_FAULTS, ENABLE, targets,
+  DISABLE): the safety protocol must not depend on which host runs. Where the device's watchdog
+  tripped in a run (a host held up by a loaded machine), each skeleton is only checked against
+  §3's recovery (CLEAR_FAULTS, then ENABLE). Queries (GET_STATUS, GET_CONFIG, PING)
   change nothing on the device (§2) and are left out: the telemetry threads ask STATUS once a
   second, so their count follows the wall clock, and gaitcast-rt asks STATUS once before anything
   else (its "device does not answer" refusal) where `gaitcast run` starts with CLEAR_FAULTS.
@@ -20,6 +23,8 @@ What must match, and why:
 """
 from __future__ import annotations
 
+import json
+import re
 import struct
 
 import numpy as np
@@ -30,6 +35,15 @@ from gaitcast.online.session_log import load_session
 
 
 QUERIES = {"GET_STATUS", "GET_CONFIG", "PING"}
+# The session as §3 allows it: limits, ENABLE, targets, and after a watchdog trip (a host held up
+# over 150 ms by a loaded machine) the only way back, CLEAR_FAULTS then ENABLE; DISABLE at the end.
+SKELETON = (r"SET_CONFIG CLEAR_FAULTS ENABLE SET_TARGET"
+            r"( WATCHDOG_TRIP( SET_TARGET)? CLEAR_FAULTS ENABLE SET_TARGET)* DISABLE")
+
+
+def _bundle_limits():
+    m = json.loads((BUNDLE / "manifest.json").read_text())["safety"]
+    return m["min_angle_deg"], m["max_angle_deg"], m["max_rate_deg_s"]
 
 
 def _skeleton(frames) -> list[str]:
@@ -55,11 +69,9 @@ def _targets(frames, log_dir) -> dict[int, tuple[int, int]]:
     return out
 
 
-# The knee starts at 30 deg, inside the joint limits (ENABLE is refused outside them, §3). The
-# watchdog is 1 s, as SET_CONFIG could set it: a host delayed 150 ms by a loaded test machine would
-# otherwise trip it in one run and not the other, and the skeletons would differ for that reason.
+# The knee starts at 30 deg, inside the joint limits (ENABLE is refused outside them, §3).
 def _run(tmp_path, name, runner) -> tuple[list, DocDevice]:
-    with DocDevice(start_angle_deg=30.0, watchdog_ms=1000) as dev:
+    with DocDevice(start_angle_deg=30.0) as dev:
         r = runner(f"uart:{dev.path}", tmp_path / name)
         frames = dev.frames()
     assert r.returncode == 0, r.stderr
@@ -79,9 +91,13 @@ def test_both_hosts_send_the_same_frames_to_a_device_written_from_the_document(t
         assert flags == {0}, f"SET_TARGET flags {sorted(flags)}: docs/protocol.md §2 reserves them (send 0)"
         assert sum(f.cmd == SET_TARGET and f.answer != NACK for f in frames) >= 40
 
-    assert _skeleton(rt) == _skeleton(py)
-    sk = _skeleton(rt)
-    assert sk[:3] == ["CLEAR_FAULTS", "ENABLE", "SET_TARGET"] and sk[-1] == "DISABLE", sk
+    # Both write the bundle's limits (SET_CONFIG in IDLE, read back) before the first ENABLE.
+    configs = {f.payload for frames in (rt, py) for f in frames if f.name == "SET_CONFIG"}
+    assert configs == {struct.pack(">HhhH", 150, *(round(x * 100) for x in _bundle_limits()))}, configs
+    for sk in (_skeleton(rt), _skeleton(py)):
+        assert re.fullmatch(SKELETON, " ".join(sk)), sk
+    if not any(f.name == "WATCHDOG_TRIP" for f in rt + py):
+        assert _skeleton(rt) == _skeleton(py)
 
     mine, theirs = _targets(rt, tmp_path / "rt"), _targets(py, tmp_path / "py")
     common = sorted(set(mine) & set(theirs))
