@@ -95,11 +95,10 @@ def _device_status(spec):
 
 def test_sigterm_disables_and_a_killed_host_trips_the_device_watchdog(tmp_path, rt_exe, rt_env):
     rec = recording_csv(tmp_path / "data", repeats=4)
+    args = ["--bundle", BUNDLE, "--source", f"replay:{rec}", "--quiet"]
     sim = _sim(tmp_path, "sim")
     try:
-        args = ["--bundle", BUNDLE, "--source", f"replay:{rec}", "--sink", sim.sink_spec, "--quiet",
-                "--device-log", sim.target_log]
-        p = start_rt(rt_exe, rt_env, *args, "--log", tmp_path / "s1")
+        p = start_rt(rt_exe, rt_env, *args, "--sink", sim.sink_spec, "--log", tmp_path / "s1")
         time.sleep(2.5)
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=30)
@@ -108,19 +107,25 @@ def test_sigterm_disables_and_a_killed_host_trips_the_device_watchdog(tmp_path, 
         assert meta["summary"]["end_reason"] == "stopped by signal"
         assert meta["summary"]["targets_sent"] >= 20
         assert _device_status(sim.sink_spec).state == 0     # DISABLE reached the device: IDLE
+    finally:
+        sim.stop()
 
-        n_before = len((tmp_path / "sim" / "device_targets.csv").read_text().splitlines())
-        p = start_rt(rt_exe, rt_env, *args, "--log", tmp_path / "s2")
+    # A fresh device: the compliant knee, left where the first session ended, may lie outside the
+    # bundle's limits (0..70 deg, written before ENABLE), and the firmware then refuses ENABLE.
+    sim = _sim(tmp_path, "sim2")
+    try:
+        p = start_rt(rt_exe, rt_env, *args, "--sink", sim.sink_spec, "--device-log", sim.target_log,
+                     "--log", tmp_path / "s2")
         time.sleep(2.5)
         p.kill()                                            # no DISABLE: the device must notice alone
         p.communicate(timeout=10)
         time.sleep(0.4)                                     # > the device's 150 ms watchdog
         st = _device_status(sim.sink_spec)
-        n_after = len((tmp_path / "sim" / "device_targets.csv").read_text().splitlines())
+        n_after = len((tmp_path / "sim2" / "device_targets.csv").read_text().splitlines())
     finally:
         sim.stop()
     assert st.state == 2 and st.faults & 1                  # SAFE, watchdog bit
-    assert n_after - n_before >= 20                         # it was tracking targets until killed
+    assert n_after >= 20                                    # it was tracking targets until killed
     # The killed session still left a readable log (rows flushed at least once a second).
     assert len(load_session(tmp_path / "s2")) >= 10
 
