@@ -133,7 +133,8 @@ static void enter_active(gc_fw_t *fw) {
   fw->state = GC_STATE_ACTIVE;
   fw->seq_valid = 0; /* ENABLE resets the sequence window */
   /* Start from where the joint is: the first target is rate-limited from here (no jump). */
-  /* ENABLE checked the angle to 0.01 deg; the clamp keeps the setpoint exactly inside. */
+  /* ENABLE checked the angle is within GC_ENABLE_MARGIN_CDEG of the limits; the clamp keeps the
+   * setpoint exactly inside (a step of at most that margin). */
   fw->setpoint_deg = clampf(fw->meas.angle_deg, (float)fw->config.min_angle_cdeg / 100.0f,
                             (float)fw->config.max_angle_cdeg / 100.0f);
   fw->target_deg = fw->setpoint_deg;
@@ -268,8 +269,8 @@ static void on_frame(void *ctx, const gc_frame_t *f) {
         send_nack(fw, f->cmd, GC_NACK_NOT_ENABLED);
         return;
       }
-      if (to_centi(fw->meas.angle_deg) < fw->config.min_angle_cdeg ||
-          to_centi(fw->meas.angle_deg) > fw->config.max_angle_cdeg) {
+      if (to_centi(fw->meas.angle_deg) < fw->config.min_angle_cdeg - GC_ENABLE_MARGIN_CDEG ||
+          to_centi(fw->meas.angle_deg) > fw->config.max_angle_cdeg + GC_ENABLE_MARGIN_CDEG) {
         send_nack(fw, f->cmd, GC_NACK_OUT_OF_RANGE);
         return;
       }

@@ -103,6 +103,11 @@ typedef struct {
 } gc_measurement_t;
 
 #define GC_TX_CAPACITY 512u
+/* ENABLE accepts a joint this far (0.01 deg) outside [min_angle, max_angle] and starts the setpoint
+ * at the nearest limit: a knee resting a degree past a limit (overshoot, sensor offset) must not
+ * make the device unusable, and the step is bounded by this margin. Farther out, NACK 4. The host
+ * (gaitcast.limits.ENABLE_MARGIN_DEG) uses the same margin. */
+#define GC_ENABLE_MARGIN_CDEG 200
 
 typedef struct {
   gc_parser_t parser;

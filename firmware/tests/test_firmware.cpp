@@ -293,4 +293,18 @@ TEST(Firmware, EnableRefusedWhenTheJointIsOutsideTheLimits) {
   EXPECT_EQ(r.fw.state, GC_STATE_IDLE);
 }
 
+TEST(Firmware, EnableWithinTheMarginStartsAtTheLimit) {
+  Rig r(51.0f);
+  // Limits 0..50 deg, joint at 51: within the 2 deg margin, so ENABLE starts the setpoint at 50.
+  std::vector<uint8_t> p(GC_LEN_CONFIG);
+  gc_put_u16(p.data(), 150);
+  gc_put_i16(p.data() + 2, 0);
+  gc_put_i16(p.data() + 4, 5000);
+  gc_put_u16(p.data() + 6, 50000);
+  ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_SET_CONFIG, p))), GC_CMD_CONFIG);
+  ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_ENABLE))), GC_CMD_STATUS);
+  EXPECT_EQ(r.fw.state, GC_STATE_ACTIVE);
+  EXPECT_NEAR(r.fw.setpoint_deg, 50.0f, 1e-4f);
+}
+
 }  // namespace

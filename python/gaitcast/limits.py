@@ -81,5 +81,9 @@ class Limits:
                 if abs(getattr(self, n) - getattr(other, n)) > tol]
 
 
+# How far outside the limits the joint may be at ENABLE: the device then starts its setpoint at the
+# nearest limit (a step of at most this); farther out it refuses (firmware GC_ENABLE_MARGIN_CDEG).
+ENABLE_MARGIN_DEG = 2.0
+
 DEFAULT_LIMITS = Limits(min_deg=-5.0, max_deg=120.0, max_rate_deg_s=600.0)
 DEVICE_BOUNDS = Limits(min_deg=-10.0, max_deg=150.0, max_rate_deg_s=_WIRE_RATE_MAX_DEG_S)

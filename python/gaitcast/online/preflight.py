@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from gaitcast.limits import Limits
+from gaitcast.limits import ENABLE_MARGIN_DEG, Limits
 from gaitcast.link import LinkError
 from gaitcast.link import protocol as P
 from gaitcast.online.errors import SinkError
@@ -95,7 +95,7 @@ def check_motor_range(link, limits: Limits) -> tuple[float, float]:
     return lo, hi
 
 
-def check_first_angle(angle_deg: float, limits: Limits, tolerance_deg: float = 0.0,
+def check_first_angle(angle_deg: float, limits: Limits, tolerance_deg: float = ENABLE_MARGIN_DEG,
                       gear_ratio: float | None = None) -> None:
     """Refuse a first measured angle outside the limits; say when it looks like a lost zero."""
     if not math.isfinite(angle_deg):
