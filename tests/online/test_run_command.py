@@ -53,7 +53,15 @@ def test_sigterm_then_restart(tmp_path):
         link = open_link(sim.sink_spec)
         assert link.get_status().state == 0
         link.close()
-
+    finally:
+        dev = sim.stop()
+    assert dev.get("state") == 0
+    # The restart talks to a fresh device: the disabled knee of the first one coasts on and may
+    # rest outside this bundle's 0..70 deg, where the firmware rightly refuses ENABLE (NACK 4).
+    sim = SimulatorProcess(tmp_path / "sim2", SimOptions(link="uart"))
+    try:
+        common = ["--bundle", str(BUNDLE), "--source", f"replay:{data}", "--sink", sim.sink_spec,
+                  "--device-log", str(sim.target_log), "--quiet"]
         t_restart = host_us()
         p = _gaitcast("run", *common, "--log", str(tmp_path / "s2"), "--duration", "1.5")
         out, err = p.communicate(timeout=60)
