@@ -278,15 +278,20 @@ TEST(Firmware, ImplausibleMeasurementIsASensorFault) {
   EXPECT_EQ(fw.sensor_faults, 1u);
 }
 
-TEST(Firmware, EnableRefusedWhenTheJointIsOutsideTheLimits) {
-  Rig r(60.0f);
-  // Limits 0..50 deg, joint at 60: ENABLE would start the setpoint outside them.
+// SET_CONFIG payload: watchdog 150 ms, limits 0..50 deg, 500 deg/s.
+std::vector<uint8_t> limits_0_50() {
   std::vector<uint8_t> p(GC_LEN_CONFIG);
   gc_put_u16(p.data(), 150);
   gc_put_i16(p.data() + 2, 0);
   gc_put_i16(p.data() + 4, 5000);
   gc_put_u16(p.data() + 6, 50000);
-  ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_SET_CONFIG, p))), GC_CMD_CONFIG);
+  return p;
+}
+
+TEST(Firmware, EnableRefusedWhenTheJointIsOutsideTheLimits) {
+  Rig r(60.0f);
+  // Limits 0..50 deg, joint at 60: ENABLE would start the setpoint outside them.
+  ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_SET_CONFIG, limits_0_50()))), GC_CMD_CONFIG);
   auto n = r.send(frame(GC_CMD_ENABLE));
   ASSERT_EQ(reply_cmd(n), GC_CMD_NACK);
   EXPECT_EQ(n[4], GC_NACK_OUT_OF_RANGE);
@@ -296,12 +301,7 @@ TEST(Firmware, EnableRefusedWhenTheJointIsOutsideTheLimits) {
 TEST(Firmware, EnableWithinTheMarginStartsAtTheLimit) {
   Rig r(51.0f);
   // Limits 0..50 deg, joint at 51: within the 2 deg margin, so ENABLE starts the setpoint at 50.
-  std::vector<uint8_t> p(GC_LEN_CONFIG);
-  gc_put_u16(p.data(), 150);
-  gc_put_i16(p.data() + 2, 0);
-  gc_put_i16(p.data() + 4, 5000);
-  gc_put_u16(p.data() + 6, 50000);
-  ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_SET_CONFIG, p))), GC_CMD_CONFIG);
+  ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_SET_CONFIG, limits_0_50()))), GC_CMD_CONFIG);
   ASSERT_EQ(reply_cmd(r.send(frame(GC_CMD_ENABLE))), GC_CMD_STATUS);
   EXPECT_EQ(r.fw.state, GC_STATE_ACTIVE);
   EXPECT_NEAR(r.fw.setpoint_deg, 50.0f, 1e-4f);
