@@ -130,48 +130,50 @@ def _weight_nk(node, inits):
     return w if at.get("transB", 0) else w.T
 
 
-def quantize_w8c(onnx_bytes: bytes, weight_max: int = W8C_WEIGHT_MAX) -> bytes:
-    """Every Gemm/MatMul with a large constant weight as com.microsoft.DynamicQuantizeMatMul: int8
-    weights symmetric per output channel (|q| <= weight_max), the activation row quantised to uint8
-    per tensor at run time, MLAS's int8 GEMM (the kernels int8 bundles use); the rest float32."""
-    import onnx  # deferred: onnx, needed only to export
-    from onnx import helper, numpy_helper  # deferred: onnx
+def _rewrite_heads(onnx_bytes: bytes, suffix: str, bias_slot: int, replace) -> bytes:
+    """Every Gemm/MatMul with a large constant weight (N, K) replaced by one com.microsoft node:
+    `replace(w, base, add)` adds its initializers with `add(array, name)` and returns (op_type, the
+    inputs after the activation, attributes); a bias of N values is folded in as input `bias_slot` positions after those inputs,
+    any other bias stays as an Add after the node. The w8 and w8c forms share this."""
+    import onnx  # deferred: onnx (export and quantisation only)
+    from onnx import helper, numpy_helper  # deferred: onnx (export and quantisation only)
 
     m = onnx.load_from_string(onnx_bytes)
     g = m.graph
     inits = {t.name: t for t in g.initializer}
+
+    def add(array, name: str) -> str:
+        g.initializer.append(numpy_helper.from_array(array, name))
+        return name
+
     nodes, dropped, done = [], set(), 0
     for n in g.node:
         w = _weight_nk(n, inits) if n.op_type in ("Gemm", "MatMul") else None
         if w is None:
             nodes.append(n)
             continue
-        N, K = w.shape
-        q, scale = per_channel_s8(w.T, weight_max)
+        N = w.shape[0]
         base = n.input[1]
-        g.initializer.extend([numpy_helper.from_array(q, base + "_w8c"),
-                              numpy_helper.from_array(scale, base + "_w8c_scales"),
-                              numpy_helper.from_array(np.zeros(N, np.int8), base + "_w8c_zero")])
-        ins = [n.input[0], base + "_w8c", base + "_w8c_scales", base + "_w8c_zero"]
+        op, weights, attrs = replace(w, base, add)
+        ins = [n.input[0], *weights]
         bias = n.input[2] if n.op_type == "Gemm" and len(n.input) > 2 and n.input[2] else None
         if bias is not None and bias in inits and numpy_helper.to_array(inits[bias]).size == N:
             b = numpy_helper.to_array(inits[bias]).reshape(N).astype(np.float32)
-            g.initializer.append(numpy_helper.from_array(b, base + "_w8c_bias"))
-            ins.append(base + "_w8c_bias")
+            ins = ins + [""] * bias_slot + [add(b, f"{base}_{suffix}_bias")]
             bias = None
         out = n.output[0]
-        mm_out = out + "_w8c_mm" if bias is not None else out
-        nodes.append(helper.make_node("DynamicQuantizeMatMul", ins, [mm_out], domain="com.microsoft",
-                                      name=(n.name or base) + "_w8c"))
+        mm_out = f"{out}_{suffix}_mm" if bias is not None else out
+        nodes.append(helper.make_node(op, ins, [mm_out], domain="com.microsoft",
+                                      name=f"{n.name or base}_{suffix}", **attrs))
         if bias is not None:
-            nodes.append(helper.make_node("Add", [mm_out, bias], [out], name=(n.name or base) + "_w8c_bias"))
+            nodes.append(helper.make_node("Add", [mm_out, bias], [out], name=f"{n.name or base}_{suffix}_bias"))
         dropped.add(n.input[1])
         if n.op_type == "Gemm" and len(n.input) > 2:
             dropped.add(n.input[2])
         done += 1
     if not done:
         raise ConfigError(f"no MatMul/Gemm with a constant weight of >= {W8_MIN_ELEMENTS} elements to quantise "
-                          "(w8c targets the fully connected heads); export with --quantize none")
+                          f"({suffix} targets the fully connected heads); export with --quantize none")
     del g.node[:]
     g.node.extend(nodes)
     still_used = {i for nd in nodes for i in nd.input} | {o.name for o in g.output}
@@ -185,57 +187,29 @@ def quantize_w8c(onnx_bytes: bytes, weight_max: int = W8C_WEIGHT_MAX) -> bytes:
     return data
 
 
+def quantize_w8c(onnx_bytes: bytes, weight_max: int = W8C_WEIGHT_MAX) -> bytes:
+    """Every Gemm/MatMul with a large constant weight as com.microsoft.DynamicQuantizeMatMul: int8
+    weights symmetric per output channel (|q| <= weight_max), the activation row quantised to uint8
+    per tensor at run time, MLAS's int8 GEMM (the kernels int8 bundles use); the rest float32."""
+    def replace(w, base, add):
+        q, scale = per_channel_s8(w.T, weight_max)
+        ins = [add(q, base + "_w8c"), add(scale, base + "_w8c_scales"),
+               add(np.zeros(w.shape[0], np.int8), base + "_w8c_zero")]
+        return "DynamicQuantizeMatMul", ins, {}
+
+    return _rewrite_heads(onnx_bytes, "w8c", 0, replace)
+
+
 def quantize_w8(onnx_bytes: bytes, block: int = W8_BLOCK, accuracy_level: int = W8_ACCURACY_LEVEL) -> bytes:
     """Every Gemm/MatMul with a large constant weight as MatMulNBits (8 bits, see the module doc)."""
-    import onnx  # deferred: onnx (export and quantisation only)
-    from onnx import helper, numpy_helper  # deferred: onnx (export and quantisation only)
-
-    m = onnx.load_from_string(onnx_bytes)
-    g = m.graph
-    inits = {t.name: t for t in g.initializer}
-    nodes, dropped, done = [], set(), 0
-    for n in g.node:
-        w = _weight_nk(n, inits) if n.op_type in ("Gemm", "MatMul") else None
-        if w is None:
-            nodes.append(n)
-            continue
+    def replace(w, base, add):
         N, K = w.shape
         q, scale = _blockwise_q8(w.astype(np.float64), block)
-        base = n.input[1]
-        g.initializer.extend([numpy_helper.from_array(q, base + "_w8"),
-                              numpy_helper.from_array(scale, base + "_w8_scales")])
-        ins = [n.input[0], base + "_w8", base + "_w8_scales"]
-        out = n.output[0]
-        bias = n.input[2] if n.op_type == "Gemm" and len(n.input) > 2 and n.input[2] else None
-        if bias is not None and bias in inits and numpy_helper.to_array(inits[bias]).size == N:
-            b = numpy_helper.to_array(inits[bias]).reshape(N).astype(np.float32)
-            g.initializer.append(numpy_helper.from_array(b, base + "_w8_bias"))
-            ins += ["", "", base + "_w8_bias"]  # inputs 3, 4 (zero points, g_idx) absent; 5 = bias
-            bias = None
-        mm_out = out + "_w8_mm" if bias is not None else out
-        nodes.append(helper.make_node("MatMulNBits", ins, [mm_out], domain="com.microsoft", name=(n.name or base) + "_w8",
-                                      K=K, N=N, bits=8, block_size=block, accuracy_level=accuracy_level))
-        if bias is not None:
-            nodes.append(helper.make_node("Add", [mm_out, bias], [out], name=(n.name or base) + "_w8_bias"))
-        dropped.add(n.input[1])
-        if n.op_type == "Gemm" and len(n.input) > 2:
-            dropped.add(n.input[2])
-        done += 1
-    if not done:
-        raise ConfigError(f"no MatMul/Gemm with a constant weight of >= {W8_MIN_ELEMENTS} elements to quantise "
-                          "(w8 targets the fully connected heads); export with --quantize none")
-    del g.node[:]
-    g.node.extend(nodes)
-    still_used = {i for nd in nodes for i in nd.input}
-    still_used |= {o.name for o in g.output}
-    keep = [t for t in g.initializer if t.name not in dropped or t.name in still_used]
-    del g.initializer[:]
-    g.initializer.extend(keep)
-    if not any(o.domain == "com.microsoft" for o in m.opset_import):
-        m.opset_import.append(helper.make_opsetid("com.microsoft", 1))
-    data = m.SerializeToString()
-    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
-    return data
+        ins = [add(q, base + "_w8"), add(scale, base + "_w8_scales")]
+        return "MatMulNBits", ins, {"K": K, "N": N, "bits": 8, "block_size": block, "accuracy_level": accuracy_level}
+
+    # Inputs 3, 4 of MatMulNBits (zero points, g_idx) are absent; 5 is the bias.
+    return _rewrite_heads(onnx_bytes, "w8", 2, replace)
 
 
 def weight_bytes(onnx_path) -> int:
