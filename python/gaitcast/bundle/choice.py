@@ -25,6 +25,7 @@ import numpy as np
 
 from gaitcast.bundle.machine import cpu_info, mlas_paths
 from gaitcast.bundle.manifest import replace_bundle
+from gaitcast.bundle.quantize import accuracy_cost
 from gaitcast.errors import ConfigError
 from gaitcast.predict import recording_for_bundle, runtime_predict
 from gaitcast.runtime import Runtime
@@ -253,13 +254,18 @@ def export_auto(export_candidate, out, recs, *, budget_deg: float = DEFAULT_BUDG
             folders[k] = Path(d) / k
             parities[k] = export_candidate(k, folders[k])
         choice = measure_and_choose(folders, recs, budget_deg, hops, allowed=kinds, log=log)
-        write_chosen(folders, choice, out, overwrite=overwrite)
-        return {**parities[choice["chosen"]], "precision_choice": choice}
+        chosen, parity = choice["chosen"], dict(parities[choice["chosen"]])
+        accuracy = None
+        if chosen != "none":  # the chosen bundle's own record, as `--quantize KIND --data` writes it
+            accuracy = accuracy_cost(folders["none"], folders[chosen], recs[0])
+            parity[chosen] = {**parity[chosen], "accuracy": accuracy}
+        write_chosen(folders, choice, out, overwrite=overwrite, accuracy=accuracy)
+        return {**parity, "precision_choice": choice}
 
 
-def write_chosen(bundles: dict, choice: dict, out, overwrite: bool = False) -> Path:
-    """Copy the chosen candidate to `out` with `precision_choice` in its manifest, atomically (a
-    temporary sibling renamed into place)."""
+def write_chosen(bundles: dict, choice: dict, out, overwrite: bool = False, accuracy: dict | None = None) -> Path:
+    """Copy the chosen candidate to `out` with `precision_choice` (and a quantised one's `accuracy`)
+    in its manifest, atomically (a temporary sibling renamed into place)."""
     src = Path(bundles[choice["chosen"]])
 
     def fill(tmp: Path) -> None:
@@ -268,6 +274,9 @@ def write_chosen(bundles: dict, choice: dict, out, overwrite: bool = False) -> P
                 shutil.copy2(f, tmp / f.name)
         man = json.loads((tmp / "manifest.json").read_text())
         man["precision_choice"] = choice
+        if accuracy is not None:
+            man["quantization"]["accuracy"] = accuracy
+            man["provenance"].setdefault("parity", {}).setdefault(choice["chosen"], {})["accuracy"] = accuracy
         (tmp / "manifest.json").write_text(json.dumps(man, indent=1) + "\n")
 
     return replace_bundle(out, overwrite, fill)

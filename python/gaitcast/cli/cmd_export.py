@@ -6,6 +6,7 @@ from gaitcast.bundle.choice import DEFAULT_BUDGET_DEG, DEFAULT_HOPS, format_choi
 from gaitcast.data.dataset_args import add_format_arg, dataset_options
 from gaitcast.data.loaders import load_dataset, pick_recording
 from gaitcast.errors import ConfigError
+from gaitcast.limits import DEFAULT_LIMITS
 from pathlib import Path
 import json
 
@@ -22,9 +23,11 @@ def register(sub) -> None:
     add_format_arg(p)
     p.add_argument("--recording", help="SUBJECT/TRIAL in --data for those checks (default: the first recording of "
                                        "the run's target subject, else the first)")
-    p.add_argument("--min-angle", type=float, help="joint limit, deg (default -5)")
-    p.add_argument("--max-angle", type=float, help="joint limit, deg (default 120)")
-    p.add_argument("--max-rate", type=float, help="rate limit, deg/s (default 800; 0 = off)")
+    d = DEFAULT_LIMITS
+    p.add_argument("--min-angle", type=float, help=f"joint limit, deg (default {d.min_deg:g})")
+    p.add_argument("--max-angle", type=float, help=f"joint limit, deg (default {d.max_deg:g})")
+    p.add_argument("--max-rate", type=float, help=f"rate limit, deg/s (default {d.max_rate_deg_s:g}; must be > 0: "
+                                                  "the rate limit cannot be switched off)")
     p.add_argument("--saturation", type=float, help="raw |value| at or above which a sample is saturated (default: off)")
     p.add_argument("--quantize", choices=("none", "int8", "w8", "w8c", "auto"), default=None,
                    help="none (float32, default); w8: the large fully connected weights as 8-bit blocks "

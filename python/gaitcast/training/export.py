@@ -33,7 +33,9 @@ from gaitcast.training.models.proposed import GaitModelExport
 from gaitcast.training.models.encoder import Encoder
 from gaitcast.training.run_folder import load_run
 import copy
+import functools
 import warnings
+from dataclasses import dataclass
 
 __all__ = ["DEFAULT_QUALITY", "DEFAULT_SAFETY", "read_manifest", "real_windows", "sha256_bytes", "write_bundle",
            "export_onnx", "export_models", "export_run", "onnx_vs_torch", "main_export_module", "torch_functions"]
@@ -203,14 +205,38 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
     and write the bundle. Returns the parity figures; raises BundleError when ONNX and torch differ
     by more than PARITY_TOL.
 
-    quantize: 'none', 'int8' or 'w8' (gaitcast.bundle.quantize; `int8=True` is 'int8'). The float32 export
-    is gated first; the quantised one is an approximation of it, so its deviation from torch is
+    quantize: 'none', 'int8', 'w8' or 'w8c' (gaitcast.bundle.quantize; `int8=True` is 'int8'). The float32
+    export is gated first; the quantised one is an approximation of it, so its deviation from torch is
     measured and recorded, not gated, and with `accuracy_recording` (a Recording with the true angle
     at the bundle's channels and rate) so is its accuracy cost against float32 (RMSE, C++ runtime)."""
     qkind = check_kind("int8" if int8 and quantize == "none" else quantize)
     if int8 and qkind != "int8":
         raise ConfigError(f"int8=True and quantize={quantize!r} ask for two schemes; pass one")
-    C, L = len(channels), int(window_length)
+    traced = trace_models(model=model, timing=timing, channels=channels, n_random=n_random, real_windows=real_windows,
+                          decoupled=decoupled,
+                          bundle=dict(channels=channels, fs=fs, window_length=window_length, stride=stride,
+                                      horizon=horizon, design=design, mean=mean, std=std, mask=mask,
+                                      decoupled=decoupled, activation_filter=activation_filter, safety=safety,
+                                      quality=quality, provenance=provenance))
+    return write_traced(traced, out, qkind, accuracy_recording=accuracy_recording, overwrite=overwrite)
+
+
+@dataclass
+class TracedModels:
+    """The float32 ONNX files of one export, already checked against torch, and what the bundle needs
+    besides them: one trace serves every precision a bundle is written in (the `auto` choice)."""
+    model: torch.nn.Module
+    timing: torch.nn.Module | None
+    model_bytes: bytes
+    timing_bytes: bytes | None
+    checks: dict
+    parity: dict
+    bundle: dict
+
+
+def trace_models(*, model, timing, channels, n_random: int, real_windows, decoupled: bool, bundle: dict) -> TracedModels:
+    """Trace both networks and gate them against torch (PARITY_TOL)."""
+    C, L = len(channels), int(bundle["window_length"])
     names = ("pattern", "amplitude") if decoupled else ("angle",)
     model_bytes = export_onnx(model, C, L, names)
     timing_bytes = export_onnx(timing, C, L, ("phase",)) if timing is not None else None
@@ -225,22 +251,31 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
     bad = {k: v for k, v in parity.items() if not v <= PARITY_TOL}
     if bad:
         raise BundleError(f"ONNX Runtime and torch disagree beyond {PARITY_TOL:g}: {bad}; the export is not written")
-    quant = None
+    return TracedModels(model, timing, model_bytes, timing_bytes, checks, parity, bundle)
+
+
+def write_traced(t: TracedModels, out, qkind: str = "none", *, accuracy_recording=None, overwrite=False) -> dict:
+    """Write the bundle of a traced export in precision `qkind`; returns its parity figures."""
+    qkind = check_kind(qkind)
+    parity, quant = dict(t.parity), None
 
     def write(dst, mb, tb, q, over):
-        write_bundle(dst, channels=channels, fs=fs, window_length=L, stride=stride, horizon=horizon, design=design,
-                     mean=mean, std=std, model_onnx=mb, timing_onnx=tb, mask=mask, decoupled=decoupled,
-                     activation_filter=activation_filter, safety=safety, quality=quality,
-                     provenance={**(provenance or {}), "parity": parity}, overwrite=over, quantization=q)
+        b = t.bundle
+        write_bundle(dst, channels=b["channels"], fs=b["fs"], window_length=b["window_length"], stride=b["stride"],
+                     horizon=b["horizon"], design=b["design"], mean=b["mean"], std=b["std"], model_onnx=mb,
+                     timing_onnx=tb, mask=b["mask"], decoupled=b["decoupled"],
+                     activation_filter=b["activation_filter"], safety=b["safety"], quality=b["quality"],
+                     provenance={**(b["provenance"] or {}), "parity": parity}, overwrite=over, quantization=q)
 
+    model_bytes, timing_bytes = t.model_bytes, t.timing_bytes
     if qkind != "none":
         q_model = quantize_bytes(model_bytes, qkind)
         q_timing = quantize_bytes(timing_bytes, qkind) if timing_bytes is not None else None
         quant = {"kind": qkind, "scheme": SCHEMES[qkind]}
-        for name, w in checks.items():
-            quant[f"model_{name}_max_abs_vs_torch"] = onnx_vs_torch(model, q_model, w)
+        for name, w in t.checks.items():
+            quant[f"model_{name}_max_abs_vs_torch"] = onnx_vs_torch(t.model, q_model, w)
             if q_timing is not None:
-                quant[f"timing_{name}_max_abs_vs_torch"] = onnx_vs_torch(timing, q_timing, w)
+                quant[f"timing_{name}_max_abs_vs_torch"] = onnx_vs_torch(t.timing, q_timing, w)
         if accuracy_recording is not None:
             with tempfile.TemporaryDirectory() as d:
                 write(Path(d) / "fp32", model_bytes, timing_bytes, None, False)
@@ -290,12 +325,6 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
     data_raw: raw (n, C) EMG at the run's rate for the 'real windows' parity check.
     quantize 'auto': the precision measured on this machine (gaitcast.bundle.choice.export_auto;
     `choice` = its budget_deg / candidates / hops / log, `accuracy_recording` a Recording or a list)."""
-    if quantize == "auto":
-        recs = accuracy_recording if isinstance(accuracy_recording, (list, tuple)) else \
-            [accuracy_recording] if accuracy_recording is not None else []
-        return export_auto(lambda kind, dst: export_run(run, dst, safety=safety, quality=quality, data_raw=data_raw,
-                                                        quantize=kind, accuracy_recording=recs[0] if recs else None),
-                           out, recs, overwrite=overwrite, **(choice or {}))
     r = load_run(run)
     L, S, H = r.spec.samples(r.fs)
     timing, _ = r.export_modules()
@@ -309,13 +338,23 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
     meta = json.loads((Path(run) / "run.json").read_text())
     prov = {"run": str(Path(run).resolve()), "config": r.config, "target": r.target,
             "data_fingerprint": meta.get("data_fingerprint"), "model": meta.get("model"), "steps": r.steps}
-    return export_models(out, model=model, timing=timing if use_filter else None, channels=list(r.channels), fs=r.fs,
-                         window_length=L, stride=S, horizon=H, design=r.design, mean=mean, std=std,
-                         decoupled=decoupled, activation_filter=use_filter,
-                         mask=r.mask_for(r.target) if use_filter else None, real_windows=real, safety=safety,
-                         quality=quality, provenance=json.loads(json.dumps(prov, default=str)),
-                         overwrite=overwrite, int8=int8, quantize=quantize,
-                         accuracy_recording=accuracy_recording)
+    args = dict(model=model, timing=timing if use_filter else None, channels=list(r.channels), fs=r.fs,
+                window_length=L, stride=S, horizon=H, design=r.design, mean=mean, std=std,
+                decoupled=decoupled, activation_filter=use_filter,
+                mask=r.mask_for(r.target) if use_filter else None, real_windows=real, safety=safety,
+                quality=quality, provenance=json.loads(json.dumps(prov, default=str)))
+    if quantize != "auto":
+        return export_models(out, **args, overwrite=overwrite, int8=int8, quantize=quantize,
+                             accuracy_recording=accuracy_recording)
+    recs = accuracy_recording if isinstance(accuracy_recording, (list, tuple)) else \
+        [accuracy_recording] if accuracy_recording is not None else []
+    # One trace for every candidate, made on the first candidate (after export_auto has checked its
+    # arguments); export_auto measures the candidates' accuracy itself.
+    trace_once = functools.cache(lambda: trace_models(
+        model=args["model"], timing=args["timing"], channels=args["channels"], n_random=8, real_windows=real,
+        decoupled=decoupled, bundle={k: v for k, v in args.items() if k not in ("model", "timing", "real_windows")}))
+    return export_auto(lambda kind, dst: write_traced(trace_once(), dst, kind), out, recs, overwrite=overwrite,
+                       **(choice or {}))
 
 
 def torch_functions(timing, model, decoupled: bool):
