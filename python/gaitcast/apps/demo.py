@@ -53,10 +53,12 @@ class DemoPlan:
 # (the README's demo section has a run's accuracy and times).
 QUICK = DemoPlan(subjects=4, speeds=(3.0,), trials=2, duration_s=30.0, timing_epochs=3, main_epochs=8,
                  finetune_epochs=2, max_windows=160, stream_s=20.0, batch_size=32, cosine_period=8)
-# Sized to finish in about 6-8 minutes on a loaded 2-core machine (docs/online.md has timings).
-FULL = DemoPlan(subjects=5, speeds=(3.0, 4.0), trials=2, duration_s=40.0, timing_epochs=4,
-                main_epochs=6, finetune_epochs=3, max_windows=120, stream_s=None, batch_size=32,
-                cosine_period=6)
+# Sized to reach the accuracy of the full-size synthetic evaluation (docs/results.md, proposed
+# 4.59 deg at k = 1) in a few minutes on 2 cores: 5 subjects and 6 epochs gave 5.69 deg held out,
+# 8 subjects and 10 epochs 4.43 deg (README, "The demo").
+FULL = DemoPlan(subjects=8, speeds=(3.0, 4.0), trials=2, duration_s=40.0, timing_epochs=4,
+                main_epochs=10, finetune_epochs=3, max_windows=160, stream_s=None, batch_size=32,
+                cosine_period=10)
 
 
 class Progress:
