@@ -46,6 +46,18 @@ def test_sampler_process_reads_the_loop_cpus_steal_from_the_kept_open_file(tmp_p
     assert abs(int(got["t_us"][-1]) - time.monotonic_ns() // 1000) < 60_000_000
 
 
+def test_start_returns_once_the_first_sample_is_written(tmp_path):
+    """A session's first deadlines are covered however slowly the child interpreter starts."""
+    stat = tmp_path / "stat"
+    _write(stat, 10, 4, 6)
+    s = StealSampler(tmp_path / "steal.txt", cpu=1, path=str(stat), period_s=0.5).start()
+    try:
+        rows = [ln for ln in (tmp_path / "steal.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+        assert len(rows) >= 1, (tmp_path / "steal.txt").read_text()
+    finally:
+        s.stop()
+
+
 def test_session_steal_is_the_first_to_last_sample_difference(tmp_path):
     stat = tmp_path / "stat"
     _write(stat, 10, 4, 6)

@@ -18,6 +18,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,22 @@ class StealSampler:
                                           stderr=subprocess.PIPE)
         except OSError as exc:
             self.error = f"cannot start the steal sampler: {exc}"
+            return self
+        self._wait_first_sample()
         return self
+
+    def _wait_first_sample(self, timeout_s: float = 5.0) -> None:
+        """Return once the child has written its first sample (or exited), so the session's first
+        deadlines are covered: on a loaded machine a fresh interpreter can take a second to start."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and self._proc.poll() is None:
+            try:
+                text = self.out_file.read_bytes()
+            except OSError:
+                text = b""
+            if any(ln and not ln.startswith(b"#") for ln in text.split(b"\n")):
+                return
+            time.sleep(0.005)
 
     def stop(self) -> None:
         p, self._proc = self._proc, None
