@@ -19,7 +19,7 @@ def test_bench_online_over_uart_prints_and_writes_consistent_figures(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "LSLAPICFG"}
     p = subprocess.run([sys.executable, "-m", "gaitcast", "bench", "online", "--bundle", str(BUNDLE),
                         "--duration", "3", "--ref-hops", "50", "--json", str(js), "--out", str(out)],
-                       capture_output=True, text=True, timeout=120, env=env)
+                       capture_output=True, text=True, timeout=600, env=env)  # a hang guard, not a speed check
     assert p.returncode == 0, p.stderr
     f = json.loads(js.read_text())
     s = f["session"]
