@@ -21,10 +21,7 @@ def recording_csv(folder, repeats=2, channels=("RF", "VL", "BF"), seed=0) -> Pat
 
 def simulator(folder, link="uart", faults=()):
     """gaitcast-sim in its own process on a pty (the demo's and the session tests' fixture)."""
-    try:
-        from gaitcast.apps.simulator import SimOptions, SimulatorProcess
-    except ImportError:   # before the applications package (issue 16)
-        from gaitcast.online.simulator import SimOptions, SimulatorProcess
+    from gaitcast.apps.simulator import SimOptions, SimulatorProcess
     return SimulatorProcess(folder, SimOptions(link=link, faults=list(faults)))
 
 

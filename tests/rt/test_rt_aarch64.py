@@ -68,12 +68,18 @@ def _sent(log_dir) -> dict[int, float]:
     return {int(s): float(a) for s, a, act in zip(c["sample_index"], c["angle_deg"], c["action"]) if act == "sent"}
 
 
-def test_aarch64_gaitcast_rt_under_qemu_sends_the_x86_64_targets(tmp_path, rt_exe, rt_env, aarch64_rt):
+@pytest.mark.parametrize("link", ["uart", "can"])
+def test_aarch64_gaitcast_rt_under_qemu_sends_the_x86_64_targets(tmp_path, rt_exe, rt_env, aarch64_rt, link):
+    """Over UART (protocol v1) and CAN (MIT mode through slcan, legacy profile)."""
     exe, lib = aarch64_rt
     rec = recording_csv(tmp_path / "data", repeats=1)
     args = ["--bundle", BUNDLE, "--source", f"replay:{rec}{SOURCE_OPTS}", "--quiet", "--no-realtime"]
+    sim_opts = []
+    if link == "can":
+        args += ["--link-option", "profile=legacy"]
+        sim_opts = ["--profile", "legacy"]
     env = {**rt_env, "GAITCAST_ORT_LIBRARY": lib}
-    sim = simulator(tmp_path / "sim-arm")
+    sim = simulator(tmp_path / "sim-arm", link, sim_opts)
     try:
         arm = run_rt(QEMU_RUN, env, exe, *args, "--sink", sim.sink_spec, "--log", tmp_path / "arm", timeout=180)
     finally:
@@ -81,9 +87,12 @@ def test_aarch64_gaitcast_rt_under_qemu_sends_the_x86_64_targets(tmp_path, rt_ex
     assert arm.returncode == 0, arm.stderr[-3000:]
     meta = load_session(tmp_path / "arm").meta
     assert meta["summary"]["end_reason"] == "source ended" and meta["counters"]["event_enabled"] >= 1
-    assert dev.get("state") == 0                    # DISABLE reached the device
+    if link == "uart":
+        assert dev.get("state") == 0                # DISABLE reached the device
+    else:
+        assert dev.get("motor_mode") == 0 and dev["commands"] > 20   # the motor left MIT mode at the end
 
-    sim = simulator(tmp_path / "sim-x86")
+    sim = simulator(tmp_path / "sim-x86", link, sim_opts)
     try:
         x86 = run_rt(rt_exe, rt_env, *args, "--sink", sim.sink_spec, "--log", tmp_path / "x86")
     finally:
