@@ -9,10 +9,12 @@ std::string usage_text() {
   return "usage: gaitcast-rt --bundle DIR --source SPEC [--sink SPEC] [--duration S] [--log DIR]\n"
          "                   [--device-log CSV] [--link-option KEY=VALUE]... [--margin-ms M]\n"
          "                   [--timeout-ms T] [--ort LIBONNXRUNTIME] [--no-realtime] [--quiet]\n"
+         "                   [--lsl-library LIBLSL] [--lsl-config LSL_API.CFG]\n"
          "  sources: replay:FILE.csv[?speed=F&start=S&duration=S&block_ms=10&stall=AT:DUR&nan=AT:DUR]\n"
          "           raw:stdin?channels=C&fs=HZ[&names=RF,VL,...]\n"
          "           raw:tcp:PORT?channels=C&fs=HZ      (listens on 127.0.0.1:PORT, one client)\n"
-         "           lsl:NAME[?timeout=S]               (when built with liblsl)\n"
+         "           lsl:NAME[?timeout=S]               (liblsl loaded at run time: --lsl-library,\n"
+         "                                              GAITCAST_LSL_LIBRARY or liblsl.so.2; loopback only)\n"
          "  sinks:   uart:PORT[@BAUD]  can:slcan:PORT  can:socketcan:CHANNEL  none\n"
          "  link options (CAN): profile=legacy|cubemars_v3 motor=AK80-9 motor_id=1 gear_ratio=1\n"
          "                      offset_rad=0 kp=100 kd=2\n"
@@ -42,6 +44,8 @@ Args parse_args(const std::vector<std::string>& argv) {
     else if (k == "--log") a.log = value();
     else if (k == "--device-log") a.device_log = value();
     else if (k == "--ort") a.ort = value();
+    else if (k == "--lsl-library") a.lsl_library = value();
+    else if (k == "--lsl-config") a.lsl_config = value();
     else if (k == "--duration") {
       a.duration_s = parse_number(value(), "--duration");
       if (!(a.duration_s > 0)) throw UsageError("--duration must be > 0 seconds");
@@ -124,6 +128,8 @@ SourceSpec parse_source_spec(const std::string& spec) {
   } else if (s.kind == "lsl") {
     if (s.target.empty()) throw UsageError("source '" + spec + "': give the stream name, lsl:NAME");
     allow({"timeout"});
+    if (s.params.count("timeout") && !(parse_number(s.params["timeout"], "timeout") > 0))
+      throw UsageError("source '" + spec + "': timeout must be > 0 seconds");
   } else {
     throw UsageError("unknown source kind '" + s.kind + "' in '" + spec + "': use replay, raw or lsl");
   }

@@ -27,7 +27,7 @@ struct SinkSpec {
 };
 
 struct Args {
-  std::string bundle, source, sink = "none", log, device_log, ort;
+  std::string bundle, source, sink = "none", log, device_log, ort, lsl_library, lsl_config;
   double duration_s = -1, margin_ms = 5.0, timeout_ms = 500;
   bool realtime = true, quiet = false, help = false;
   std::map<std::string, std::string> link_options;

@@ -41,6 +41,14 @@ void print_summary(const nlohmann::json& s) {
   for (auto& [k, v] : s["counters"].items())
     if (k.rfind("event_", 0) == 0) ev += (ev.empty() ? "" : ", ") + k.substr(6) + " " + std::to_string(v.get<long long>());
   if (!ev.empty()) std::printf("  events: %s\n", ev.c_str());
+  if (s.contains("source") && s["source"].contains("capture_to_arrival_ms")) {
+    const auto& src = s["source"];
+    const auto& d = src["capture_to_arrival_ms"];
+    std::printf("  LSL %s: capture -> arrival p50 %s ms, p99 %s ms, max %s ms (time correction %s ms)\n",
+                src["library_version"].get<std::string>().c_str(), f(d["p50"], 3).c_str(), f(d["p99"], 3).c_str(),
+                f(d["max"], 3).c_str(),
+                src.contains("time_correction_ms") ? f(src["time_correction_ms"]["last"], 3).c_str() : "n/a");
+  }
 }
 
 int refuse(const std::string& what) {
@@ -90,7 +98,9 @@ int main(int argc, char** argv) {
   }
   std::unique_ptr<Source> source;
   try {
-    source = open_source(parse_source_spec(args.source));
+    const SourceSpec spec = parse_source_spec(args.source);
+    if (spec.kind == "lsl") std::system(("mkdir -p '" + log + "'").c_str());
+    source = open_source(spec, LslSettings{args.lsl_library, args.lsl_config, log});
     check_against_bundle(*source, rt->bundle().channels, rt->bundle().fs_hz);
   } catch (const std::exception& e) {
     return refuse(e.what());

@@ -2,7 +2,11 @@
 
 #include <sstream>
 
+#include <climits>
+#include <cstdlib>
+
 #include "can_link.hpp"
+#include "lsl_source.hpp"
 #include "raw_source.hpp"
 #include "replay_source.hpp"
 #include "uart_link.hpp"
@@ -19,7 +23,7 @@ void span(const std::string& text, double& at, double& dur, const std::string& w
 
 }  // namespace
 
-std::unique_ptr<Source> open_source(const SourceSpec& s) {
+std::unique_ptr<Source> open_source(const SourceSpec& s, const LslSettings& lsl) {
   const auto& p = s.params;
   if (s.kind == "replay") {
     ReplayOptions o;
@@ -45,10 +49,21 @@ std::unique_ptr<Source> open_source(const SourceSpec& s) {
     const int port = s.target == "stdin" ? -1 : static_cast<int>(parse_number(s.target, "port"));
     return std::make_unique<RawSource>(port, C, parse_number(p.at("fs"), "fs"), names);
   }
-  if (s.kind == "lsl")
-    throw std::runtime_error("source lsl:" + s.target +
-                             ": gaitcast-rt was built without liblsl (its LSL inlet is not written yet, docs/rt.md); "
-                             "feed the samples as a raw stream instead: raw:stdin?channels=C&fs=HZ");
+  if (s.kind == "lsl") {
+    std::string cfg;
+    if (lsl.config.empty()) {
+      cfg = write_loopback_lsl_config(lsl.log_dir.empty() ? "." : lsl.log_dir);
+    } else {
+      cfg = lsl.config;
+    }
+    char real[PATH_MAX];
+    if (!::realpath(cfg.c_str(), real))
+      throw std::runtime_error("LSL configuration file " + cfg +
+                               " does not exist; pass an existing lsl_api.cfg with --lsl-config, or omit it to use "
+                               "the loopback-only default");
+    const double timeout = p.count("timeout") ? parse_number(p.at("timeout"), "timeout") : 5.0;
+    return std::make_unique<LslSource>(LslLibrary::load(lsl.library, real), s.target, timeout);
+  }
   throw UsageError("unknown source kind " + s.kind);
 }
 

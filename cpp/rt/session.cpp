@@ -148,10 +148,14 @@ double Session::warm_up() {
   return static_cast<double>(worst) / 1e6;
 }
 
-std::int64_t Session::data_time(std::int64_t end_index, std::int64_t t_arrival) {
+std::int64_t Session::data_time(std::int64_t end_index, std::int64_t t_arrival, std::int64_t t_capture) {
   // When the block's last sample should have arrived: the sliding minimum (10 s) of arrival minus
   // stream time, plus its stream time; a backlog released after a stall is recognised as old.
-  const double stream_us = static_cast<double>(end_index) / fs_ / speed_ * 1e6;
+  // Stream time is the sample count over the rate, or, where the source stamps its samples (LSL),
+  // their capture time: then a stream that stops and comes back with fresh samples is on time at
+  // once, which a count cannot tell (it would call the fresh samples as late as the gap was long).
+  const double stream_us =
+      t_capture ? static_cast<double>(t_capture) : static_cast<double>(end_index) / fs_ / speed_ * 1e6;
   const double off = static_cast<double>(t_arrival) - stream_us;
   while (!offsets_.empty() && offsets_.back().second >= off) offsets_.pop_back();
   offsets_.emplace_back(t_arrival, off);
@@ -702,7 +706,7 @@ nlohmann::json Session::run(const std::atomic<bool>& stop) {
         const std::size_t n = blk->rows(C);
         const std::int64_t end_index = blk->start_index + static_cast<std::int64_t>(n);
         // Recorded before the push: the loop wakes on it and its sink looks it up.
-        const std::int64_t t_data = data_time(end_index, blk->t_arrival_us);
+        const std::int64_t t_data = data_time(end_index, blk->t_arrival_us, blk->t_capture_us);
         const std::int64_t t_hand = now_us();
         {
           std::lock_guard<std::mutex> g(blocks_mu_);
@@ -726,6 +730,7 @@ nlohmann::json Session::run(const std::atomic<bool>& stop) {
           enable("session start");
         }
       } else if (src_.finished) {
+        if (!src_.end_reason.empty()) end_reason = src_.end_reason;
         break;
       }
       if (started && !stalled && last_data && now - last_data > pol_.stall_s * 1e6) {
@@ -784,6 +789,7 @@ nlohmann::json Session::run(const std::atomic<bool>& stop) {
   std::stable_sort(rows_.begin(), rows_.end(), [&](const Row& a, const Row& b) { return key(a) < key(b); });
   if (!cfg_.device_log.empty()) merge_device_log();
   nlohmann::json s = summary(end_reason);
+  if (auto si = src_.info(); !si.is_null()) s["source"] = si;
   log_->meta["counters"] = s["counters"];
   log_->close(s);
   return s;

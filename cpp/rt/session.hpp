@@ -55,7 +55,7 @@ class Session {
     std::int64_t end_index, t_arrival, t_handover, t_data;
   };
   double warm_up();
-  std::int64_t data_time(std::int64_t end_index, std::int64_t t_arrival);
+  std::int64_t data_time(std::int64_t end_index, std::int64_t t_arrival, std::int64_t t_capture);
   void event(const std::string& kind, nlohmann::json detail = nlohmann::json::object());
   void finish(Row row);
   void on_prediction(const Prediction& p);

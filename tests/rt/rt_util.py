@@ -28,6 +28,22 @@ def simulator(folder, link="uart", faults=()):
     return SimulatorProcess(folder, SimOptions(link=link, faults=list(faults)))
 
 
+def lsl_library_path() -> str | None:
+    """pylsl's liblsl (pylsl/lib/liblsl.so.2), found without importing pylsl (importing it loads the
+    library, which must not happen before LSLAPICFG is set)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("pylsl")
+    if spec is None or spec.origin is None:
+        return None
+    lib = Path(spec.origin).parent / "lib"
+    for name in ("liblsl.so.2", "liblsl.so"):
+        if (lib / name).is_file():
+            return str(lib / name)
+    found = sorted(lib.glob("liblsl*.so*"))
+    return str(found[0]) if found else None
+
+
 def start_rt(exe, env, *args) -> subprocess.Popen:
     return subprocess.Popen([str(exe), *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
@@ -43,4 +59,4 @@ def run_python(*args, timeout=90) -> subprocess.CompletedProcess:
                           env=env, timeout=timeout)
 
 
-__all__ = ["BUNDLE", "recording_csv", "simulator", "start_rt", "run_rt", "run_python"]
+__all__ = ["BUNDLE", "lsl_library_path", "recording_csv", "simulator", "start_rt", "run_rt", "run_python"]

@@ -206,7 +206,5 @@ def test_refusals_name_the_problem_and_exit_nonzero(tmp_path, rt_exe, rt_env):
         os.close(slave)
     assert r.returncode == 3 and "does not answer" in r.stderr and "running and on this port" in r.stderr, r.stderr
     assert written == bytes.fromhex("AA 01 05 50 A5 BB")     # GET_STATUS, never ENABLE
-    r = run_rt(rt_exe, rt_env, "--bundle", BUNDLE, "--source", "lsl:emg", "--log", tmp_path / "s")
-    assert r.returncode == 3 and "built without liblsl" in r.stderr and "raw:stdin" in r.stderr
     r = run_rt(rt_exe, rt_env, "--bundle", BUNDLE)
     assert r.returncode == 2 and "--source" in r.stderr
