@@ -114,6 +114,7 @@ std::vector<CanLink::Reply> CanLink::recv_replies() {
       continue;
     }
     r.t_us = t;
+    last_measured_ = to_knee(r.r.p);
     ++received;
     last_heard_us_ = t;
     out.push_back(r);
@@ -158,12 +159,41 @@ DeviceStatus CanLink::enable() {
   const gc_mit_reply_t rep = exchange(kEnter);
   check_faults(rep);
   if (state_ == kFault) throw LinkError("motor reports over-temperature: let it cool, then clear_faults() (refused)");
+  const double angle = to_knee(rep.p);
+  // As the firmware refuses ENABLE outside its limits by more than GC_ENABLE_MARGIN_CDEG (NACK 4):
+  // the motor goes limp again. Inside the margin the setpoint starts at the nearest limit.
+  const double margin = GC_ENABLE_MARGIN_CDEG / 100.0;
+  if (!(angle >= min_deg_ - margin && angle <= max_deg_ + margin)) {
+    try {
+      exchange(kExit);
+    } catch (const LinkError&) {
+    }
+    char b[160];
+    std::snprintf(b, sizeof b, "ENABLE refused (NACK out of range): the measured angle %.2f deg lies outside the "
+                  "limits %g..%g deg", angle, min_deg_, max_deg_);
+    throw LinkError(b);
+  }
   state_ = kActive;
   outstanding_.clear();
-  angle_at_enable_ = to_knee(rep.p);
+  angle_at_enable_ = std::min(std::max(angle, min_deg_), max_deg_);
   last_cmd_angle_ = angle_at_enable_;  // rate-limit from the measured angle
   last_cmd_us_ = now_us();
   return status();
+}
+
+void CanLink::set_limits(double watchdog_ms, double min_deg, double max_deg, double max_rate_dps) {
+  if (state_ != kIdle) throw LinkError("the limits are set in IDLE only: disable() first");
+  if (!(watchdog_ms >= 10 && watchdog_ms <= 10000 && min_deg < max_deg && max_rate_dps >= 1.0))
+    throw LinkError("invalid limits: need watchdog 10..10000 ms, min < max, max_rate >= 1 deg/s");
+  wd_ms_ = watchdog_ms;
+  min_deg_ = min_deg;
+  max_deg_ = max_deg;
+  max_rate_dps_ = max_rate_dps;
+}
+
+std::pair<double, double> CanLink::motor_knee_range() const {
+  const double a = to_knee(range_.p_min), b = to_knee(range_.p_max);
+  return {std::min(a, b), std::max(a, b)};
 }
 
 DeviceStatus CanLink::disable() {

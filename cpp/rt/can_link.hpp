@@ -3,9 +3,12 @@
 //
 // MIT mode has no sequence numbers, device time stamps or states, so the link supplies them on
 // the host: replies are matched first-in first-out to the targets sent; joint limits, the rate
-// limit (from the angle of the ENTER reply: no jump) and protocol v1's watchdog are applied here.
+// limit (from the angle of the ENTER reply: no jump) and protocol v1's watchdog are applied here,
+// with the firmware core's defaults until set_limits() gives the bundle's (preflight.cpp), as
+// gaitcast.link.CanLink.set_config does for `gaitcast run`.
 #pragma once
 
+#include <cmath>
 #include <cstdio>
 #include <deque>
 #include <memory>
@@ -42,6 +45,17 @@ class CanLink : public Link {
   std::vector<Telemetry> poll() override;
   int fd() const override { return bus_->fd(); }
   std::optional<double> angle_at_enable() const override { return angle_at_enable_; }
+  // The host-side configuration, in IDLE only (MIT mode has no configuration frame). Throws LinkError.
+  void set_limits(double watchdog_ms, double min_deg, double max_deg, double max_rate_dps);
+  double watchdog_ms() const { return wd_ms_; }
+  double min_deg() const { return min_deg_; }
+  double max_deg() const { return max_deg_; }
+  double max_rate_dps() const { return max_rate_dps_; }
+  // The knee angles the motor's MIT position field can express, through gear ratio and offset.
+  std::pair<double, double> motor_knee_range() const;
+  double gear_turn_deg() const { return 360.0 / std::fabs(opt_.gear_ratio); }
+  // The knee angle of the last reply (any command), if one came.
+  std::optional<double> last_measured_deg() const { return last_measured_; }
 
  private:
   struct Reply {
@@ -74,7 +88,7 @@ class CanLink : public Link {
   // The device's configuration, applied on the host (gc_config_default: watchdog, joint limits, rate).
   double wd_ms_ = 0, min_deg_ = 0, max_deg_ = 0, max_rate_dps_ = 0;
   std::deque<Outstanding> outstanding_;
-  std::optional<double> last_cmd_angle_, angle_at_enable_;
+  std::optional<double> last_cmd_angle_, angle_at_enable_, last_measured_;
   std::int64_t last_cmd_us_ = 0, last_heard_us_ = -1;
   bool have_last_frame_ = false;
   std::uint8_t last_frame_[8] = {};

@@ -2,6 +2,7 @@
 // loop -> the exoskeleton over UART (protocol v1) or CAN (MIT mode), with `gaitcast run`'s safety
 // and fault policy and session log. Exit status: 0 done (also after SIGINT/SIGTERM), 2 usage,
 // 3 refused before anything was enabled (bundle, source, device), 1 failed while running.
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <ctime>
@@ -117,12 +118,24 @@ int main(int argc, char** argv) {
   } catch (const std::exception& e) {
     return refuse(std::string("the device does not answer or cannot be opened: ") + e.what());
   }
-  if (auto* uart = dynamic_cast<UartLink*>(link.get())) {
-    try {
-      write_limits(*uart, rt->bundle().safety);
-    } catch (const std::exception& e) {
-      return refuse(e.what());
+  // The bundle's limits: UART to the device (read back), CAN to the host-side link. session.json's
+  // "preflight" says what holds them, as gaitcast run's PreflightReport.as_dict().
+  const auto& lim = rt->bundle().safety;
+  auto limits_json = [](double lo, double hi, double rate) {
+    return nlohmann::json{{"min_angle_deg", lo}, {"max_angle_deg", hi}, {"max_rate_deg_s", rate}};
+  };
+  nlohmann::json preflight = {{"limits", limits_json(lim.min_angle_deg, lim.max_angle_deg, lim.max_rate_deg_s)}};
+  try {
+    if (auto* uart = dynamic_cast<UartLink*>(link.get())) write_limits(*uart, lim);
+    if (auto* can = dynamic_cast<CanLink*>(link.get())) {
+      write_limits(*can, lim);
+      preflight["device_limits"] = limits_json(can->min_deg(), can->max_deg(), can->max_rate_dps());
+      const auto [lo, hi] = can->motor_knee_range();
+      preflight["motor_knee_range_deg"] = {std::round(lo * 100) / 100, std::round(hi * 100) / 100};
+      if (can->last_measured_deg()) preflight["first_angle_deg"] = std::round(*can->last_measured_deg() * 100) / 100;
     }
+  } catch (const std::exception& e) {
+    return refuse(e.what());
   }
   try {
     SessionConfig cfg;
@@ -133,7 +146,7 @@ int main(int argc, char** argv) {
     cfg.device_log = args.device_log;
     std::string cmd;
     for (int i = 0; i < argc; ++i) cmd += (i ? " " : "") + std::string(argv[i]);
-    cfg.meta = {{"command", cmd}};
+    cfg.meta = {{"command", cmd}, {"preflight", preflight}};
     Session session(*rt, *source, *link, log, cfg);
     std::printf("gaitcast-rt: %s (%zu ch at %g Hz) -> %s -> %s; log %s\n", source->name.c_str(),
                 source->channels.size(), source->fs_hz, args.bundle.c_str(), link->spec().c_str(), log.c_str());
