@@ -35,9 +35,25 @@ void print_summary(const nlohmann::json& s) {
   std::printf("  lead time (horizon %g ms - latency): p50 %s ms, worst %s ms\n", s["horizon_ms"].get<double>(),
               f(s["lead_time_ms"], 2).c_str(), f(s["lead_time_min_ms"], 2).c_str());
   const auto& lp = s["loop"];
-  std::printf("  missed deadlines %lld; loop: %s, %llu cycles, %llu overruns\n", s["missed_deadlines"].get<long long>(),
-              lp["realtime"].get<bool>() ? "SCHED_FIFO" : "not real-time", lp["cycles"].get<unsigned long long>(),
-              lp["overruns"].get<unsigned long long>());
+  // As gaitcast run's steal_note: how many misses fell where the hypervisor stole CPU time.
+  std::string note;
+  if (s["missed_deadlines"].get<long long>() > 0 && s.contains("missed_deadlines_during_steal")) {
+    const long long unknown = s["missed_deadlines_steal_unknown"].get<long long>();
+    note = " (" + std::to_string(s["missed_deadlines_during_steal"].get<long long>()) +
+           " while the hypervisor stole the loop's CPU, " +
+           std::to_string(s["missed_deadlines_during_host_steal"].get<long long>()) + " with steal on any CPU, " +
+           std::to_string(s["missed_deadlines_during_stall"].get<long long>()) + " in a stall of the sampler's CPU; " +
+           std::to_string(s["missed_deadlines_unexplained"].get<long long>()) + " with neither" +
+           (unknown ? ", " + std::to_string(unknown) + " not placed" : std::string()) + ")";
+  }
+  std::printf("  missed deadlines %lld%s; loop: %s, %llu cycles, %llu overruns\n", s["missed_deadlines"].get<long long>(),
+              note.c_str(), lp["realtime"].get<bool>() ? "SCHED_FIFO" : "not real-time",
+              lp["cycles"].get<unsigned long long>(), lp["overruns"].get<unsigned long long>());
+  const auto& c = s["counters"];
+  if (c.contains("host_steal_ms")) {
+    std::string loop = c.contains("loop_cpu_steal_ms") ? ", " + f(c["loop_cpu_steal_ms"], 1) + " ms of it on the loop's CPU" : "";
+    std::printf("  hypervisor steal during the session: %s ms%s\n", f(c["host_steal_ms"], 1).c_str(), loop.c_str());
+  }
   std::string ev;
   for (auto& [k, v] : s["counters"].items())
     if (k.rfind("event_", 0) == 0) ev += (ev.empty() ? "" : ", ") + k.substr(6) + " " + std::to_string(v.get<long long>());

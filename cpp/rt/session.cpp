@@ -689,6 +689,8 @@ nlohmann::json Session::run(const std::atomic<bool>& stop) {
   loop_ = std::make_unique<FixedPeriodLoop>(rt_, *queue_, [this](const Prediction& p) { on_prediction(p); }, lc);
   tele_stop_ = false;
   tele_ = std::thread([this] { telemetry_loop(); });
+  steal_ = std::make_unique<StealSampler>(log_->folder() + "/steal.txt", loop_cpu_, other_cpus_);
+  steal_->start();
 
   const std::size_t C = static_cast<std::size_t>(rt_.channels());
   bool started = false, stalled = false;
@@ -788,6 +790,7 @@ nlohmann::json Session::run(const std::atomic<bool>& stop) {
   auto key = [](const Row& r) { return r.t_ready_us ? *r.t_ready_us : (r.t_written_us ? *r.t_written_us : 0); };
   std::stable_sort(rows_.begin(), rows_.end(), [&](const Row& a, const Row& b) { return key(a) < key(b); });
   if (!cfg_.device_log.empty()) merge_device_log();
+  steal_->stop();
   nlohmann::json s = summary(end_reason);
   if (auto si = src_.info(); !si.is_null()) s["source"] = si;
   log_->meta["counters"] = s["counters"];

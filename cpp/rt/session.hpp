@@ -28,6 +28,7 @@
 #include "policy.hpp"
 #include "session_log.hpp"
 #include "source.hpp"
+#include "steal_sampler.hpp"
 
 namespace gaitcast::rt {
 
@@ -91,6 +92,7 @@ class Session {
   std::unique_ptr<SessionLogWriter> log_;
   std::unique_ptr<SampleQueue> queue_;
   std::unique_ptr<FixedPeriodLoop> loop_;
+  std::unique_ptr<StealSampler> steal_;  // hypervisor steal, for the summary's attribution
 
   std::recursive_mutex mu_;  // state, pending, counters (taken before link_mu_, never after)
   std::mutex link_mu_;       // every link call

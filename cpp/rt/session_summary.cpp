@@ -70,9 +70,19 @@ nlohmann::json Session::summary(const std::string& end_reason) {
   counters["link_sent"] = link_.sent;
   counters["link_received"] = link_.received;
   for (const auto& [k, v] : link_.errors) counters["link_error_" + k] = v;
+  // Hypervisor steal over the session and per missed deadline (steal.hpp), as gaitcast run.
+  nlohmann::json steal = nlohmann::json::object();
+  if (steal_) {
+    const StealRecording rec = steal_->recording(loop_cpu_ >= 0 && ls.cpu == loop_cpu_);
+    const nlohmann::json whole = session_steal(rec);
+    for (const auto& [k, v] : whole.items()) counters[k] = v;
+    steal = attribute_misses(miss_intervals(rows_, static_cast<double>(period_us_), cfg_.margin_ms * 1000.0,
+                                            static_cast<std::int64_t>(ls.missed_cycles)),
+                             rec);
+  }
   auto n0 = [](const nlohmann::json& j) { return j["n"].get<std::size_t>() == 0; };
   auto get = [](std::map<std::string, std::int64_t>& m, const char* k) { return m.count(k) ? m[k] : 0; };
-  return {
+  nlohmann::json out = {
       {"stages_ms",
        {{"queue", stats_of(queue)},
         {"wait", stats_of(wait)},
@@ -112,6 +122,8 @@ nlohmann::json Session::summary(const std::string& end_reason) {
       {"threads", threads_},
       {"counters", counters},
   };
+  for (auto& [k, v] : steal.items()) out[k] = v;
+  return out;
 }
 
 }  // namespace gaitcast::rt

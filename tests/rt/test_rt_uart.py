@@ -42,6 +42,30 @@ def check_bookkeeping_and_limits(log, period_s=0.05):
     assert (np.abs(np.diff(a)) <= rate * period_s + 1e-3).all()
 
 
+def check_steal(folder, log, stdout):
+    """Hypervisor steal as gaitcast run records it: steal.txt in its sampler's format, the
+    session's steal in the counters and printed, and each missed deadline attributed as
+    gaitcast.online.steal_attribution.attribute does from the same samples."""
+    from gaitcast.online.steal_attribution import StealSampler, attribute, session_steal
+
+    sm, counters = log.meta["summary"], log.meta["counters"]
+    att = sm["steal_attribution"]
+    loop_known = "loop_cpu_steal_ms" in counters
+    samples = StealSampler(folder / "steal.txt", cpu=att["sampler"]["loop_cpu"] if loop_known else None).samples()
+    assert len(samples["t_us"]) == att["sampler"]["samples"] >= 30       # every 20 ms over >= 2 s
+    assert (np.diff(samples["t_us"]) > 0).all()
+    assert session_steal(samples) == {k: counters[k] for k in ("host_steal_ms", "loop_cpu_steal_ms") if k in counters}
+    assert f"hypervisor steal during the session: {counters['host_steal_ms']:.1f} ms" in stdout
+    for k in ("missed_deadlines_during_steal", "missed_deadlines_during_host_steal", "missed_deadlines_during_stall",
+              "missed_deadlines_unexplained", "missed_deadlines_steal_unknown"):
+        assert isinstance(sm[k], int), k
+    keys = ("kind", "sample_index", "t0_us", "t1_us", "data_late_ms", "compute_ms")
+    nan = float("nan")
+    misses = [{k: (nan if k in ("t0_us", "t1_us") and m[k] is None else m[k]) for k in keys} for m in att["misses"]]
+    for py, rt in zip(attribute(misses, samples, period_us=att["sampler"]["period_ms"] * 1000), att["misses"]):
+        assert all(py[k] == rt[k] for k in ("host_steal_ms", "loop_cpu_steal_ms", "steal", "sampler_gap_ms", "stall")), (py, rt)
+
+
 def test_uart_end_to_end_and_parity_with_gaitcast_run(tmp_path, rt_exe, rt_env):
     rec = recording_csv(tmp_path / "data")
     sim = _sim(tmp_path, "sim-rt")
@@ -69,6 +93,7 @@ def test_uart_end_to_end_and_parity_with_gaitcast_run(tmp_path, rt_exe, rt_env):
     assert len(log) == sm["targets_sent"] + sm["stale"] + sm["targets_held"] + sm["not_sent_safe"]
     assert log.meta["counters"]["event_enabled"] == 1
     assert dev.get("state") == 0           # left disabled
+    check_steal(tmp_path / "rt", log, r.stdout)
 
     sim = _sim(tmp_path, "sim-py")
     try:
