@@ -18,8 +18,8 @@ const char* const kHowToGet =
     "LSL sources need liblsl at run time (gaitcast-rt is never linked against it): pass --lsl-library PATH or set "
     "GAITCAST_LSL_LIBRARY, or install liblsl.so.2 where the dynamic loader finds it. `pip install pylsl` ships it as "
     "SITE-PACKAGES/pylsl/lib/liblsl.so.2 (python3 -c \"import importlib.util, os; print(os.path.dirname("
-    "importlib.util.find_spec('pylsl').origin) + '/lib')\"); on an aarch64 board use pylsl's aarch64 wheel or "
-    "the liblsl release package (docs/rt.md)";
+    "importlib.util.find_spec('pylsl').origin) + '/lib')\") on x86-64; on an aarch64 board pylsl's wheel "
+    "ships no library: install liblsl's own release package or build liblsl from source (docs/rt.md, \"LSL\")";
 
 template <class F>
 void bind(void* h, const std::string& path, const char* name, F& fn) {
