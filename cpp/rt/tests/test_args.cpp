@@ -59,3 +59,18 @@ TEST(Args, BadInputIsRefusedWithTheFix) {
   EXPECT_NE(msg({"--bundle"}).find("needs a value"), std::string::npos);
   EXPECT_NE(msg({"--frobnicate"}).find("unknown option"), std::string::npos);
 }
+
+TEST(Args, TheLslSourceAndItsLibrary) {
+  const Args a = parse_args({"--bundle", "B", "--source", "lsl:emg?timeout=2.5", "--lsl-library", "/opt/liblsl.so.2",
+                             "--lsl-config", "my.cfg"});
+  EXPECT_EQ(a.lsl_library, "/opt/liblsl.so.2");
+  EXPECT_EQ(a.lsl_config, "my.cfg");
+  const SourceSpec s = parse_source_spec(a.source);
+  EXPECT_EQ(s.kind, "lsl");
+  EXPECT_EQ(s.target, "emg");
+  EXPECT_EQ(s.params.at("timeout"), "2.5");
+  EXPECT_THROW(parse_source_spec("lsl:emg?timeout=0"), UsageError);
+  EXPECT_THROW(parse_source_spec("lsl:emg?channels=3"), UsageError);  // the stream describes itself
+  EXPECT_THROW(parse_source_spec("lsl:"), UsageError);
+  EXPECT_THROW(parse_args({"--bundle", "B", "--source", "lsl:emg", "--lsl-library"}), UsageError);
+}
