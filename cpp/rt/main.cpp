@@ -2,6 +2,7 @@
 // loop -> the exoskeleton over UART (protocol v1) or CAN (MIT mode), with `gaitcast run`'s safety
 // and fault policy and session log. Exit status: 0 done (also after SIGINT/SIGTERM), 2 usage,
 // 3 refused before anything was enabled (bundle, source, device), 1 failed while running.
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <ctime>
@@ -34,13 +35,37 @@ void print_summary(const nlohmann::json& s) {
   std::printf("  lead time (horizon %g ms - latency): p50 %s ms, worst %s ms\n", s["horizon_ms"].get<double>(),
               f(s["lead_time_ms"], 2).c_str(), f(s["lead_time_min_ms"], 2).c_str());
   const auto& lp = s["loop"];
-  std::printf("  missed deadlines %lld; loop: %s, %llu cycles, %llu overruns\n", s["missed_deadlines"].get<long long>(),
-              lp["realtime"].get<bool>() ? "SCHED_FIFO" : "not real-time", lp["cycles"].get<unsigned long long>(),
-              lp["overruns"].get<unsigned long long>());
+  // As gaitcast run's steal_note: how many misses fell where the hypervisor stole CPU time.
+  std::string note;
+  if (s["missed_deadlines"].get<long long>() > 0 && s.contains("missed_deadlines_during_steal")) {
+    const long long unknown = s["missed_deadlines_steal_unknown"].get<long long>();
+    note = " (" + std::to_string(s["missed_deadlines_during_steal"].get<long long>()) +
+           " while the hypervisor stole the loop's CPU, " +
+           std::to_string(s["missed_deadlines_during_host_steal"].get<long long>()) + " with steal on any CPU, " +
+           std::to_string(s["missed_deadlines_during_stall"].get<long long>()) + " in a stall of the sampler's CPU; " +
+           std::to_string(s["missed_deadlines_unexplained"].get<long long>()) + " with neither" +
+           (unknown ? ", " + std::to_string(unknown) + " not placed" : std::string()) + ")";
+  }
+  std::printf("  missed deadlines %lld%s; loop: %s, %llu cycles, %llu overruns\n", s["missed_deadlines"].get<long long>(),
+              note.c_str(), lp["realtime"].get<bool>() ? "SCHED_FIFO" : "not real-time",
+              lp["cycles"].get<unsigned long long>(), lp["overruns"].get<unsigned long long>());
+  const auto& c = s["counters"];
+  if (c.contains("host_steal_ms")) {
+    std::string loop = c.contains("loop_cpu_steal_ms") ? ", " + f(c["loop_cpu_steal_ms"], 1) + " ms of it on the loop's CPU" : "";
+    std::printf("  hypervisor steal during the session: %s ms%s\n", f(c["host_steal_ms"], 1).c_str(), loop.c_str());
+  }
   std::string ev;
   for (auto& [k, v] : s["counters"].items())
     if (k.rfind("event_", 0) == 0) ev += (ev.empty() ? "" : ", ") + k.substr(6) + " " + std::to_string(v.get<long long>());
   if (!ev.empty()) std::printf("  events: %s\n", ev.c_str());
+  if (s.contains("source") && s["source"].contains("capture_to_arrival_ms")) {
+    const auto& src = s["source"];
+    const auto& d = src["capture_to_arrival_ms"];
+    std::printf("  LSL %s: capture -> arrival p50 %s ms, p99 %s ms, max %s ms (time correction %s ms)\n",
+                src["library_version"].get<std::string>().c_str(), f(d["p50"], 3).c_str(), f(d["p99"], 3).c_str(),
+                f(d["max"], 3).c_str(),
+                src.contains("time_correction_ms") ? f(src["time_correction_ms"]["last"], 3).c_str() : "n/a");
+  }
 }
 
 int refuse(const std::string& what) {
@@ -90,7 +115,9 @@ int main(int argc, char** argv) {
   }
   std::unique_ptr<Source> source;
   try {
-    source = open_source(parse_source_spec(args.source));
+    const SourceSpec spec = parse_source_spec(args.source);
+    if (spec.kind == "lsl") std::system(("mkdir -p '" + log + "'").c_str());
+    source = open_source(spec, LslSettings{args.lsl_library, args.lsl_config, log});
     check_against_bundle(*source, rt->bundle().channels, rt->bundle().fs_hz);
   } catch (const std::exception& e) {
     return refuse(e.what());
@@ -107,12 +134,24 @@ int main(int argc, char** argv) {
   } catch (const std::exception& e) {
     return refuse(std::string("the device does not answer or cannot be opened: ") + e.what());
   }
-  if (auto* uart = dynamic_cast<UartLink*>(link.get())) {
-    try {
-      write_limits(*uart, rt->bundle().safety);
-    } catch (const std::exception& e) {
-      return refuse(e.what());
+  // The bundle's limits: UART to the device (read back), CAN to the host-side link. session.json's
+  // "preflight" says what holds them, as gaitcast run's PreflightReport.as_dict().
+  const auto& lim = rt->bundle().safety;
+  auto limits_json = [](double lo, double hi, double rate) {
+    return nlohmann::json{{"min_angle_deg", lo}, {"max_angle_deg", hi}, {"max_rate_deg_s", rate}};
+  };
+  nlohmann::json preflight = {{"limits", limits_json(lim.min_angle_deg, lim.max_angle_deg, lim.max_rate_deg_s)}};
+  try {
+    if (auto* uart = dynamic_cast<UartLink*>(link.get())) write_limits(*uart, lim);
+    if (auto* can = dynamic_cast<CanLink*>(link.get())) {
+      write_limits(*can, lim);
+      preflight["device_limits"] = limits_json(can->min_deg(), can->max_deg(), can->max_rate_dps());
+      const auto [lo, hi] = can->motor_knee_range();
+      preflight["motor_knee_range_deg"] = {std::round(lo * 100) / 100, std::round(hi * 100) / 100};
+      if (can->last_measured_deg()) preflight["first_angle_deg"] = std::round(*can->last_measured_deg() * 100) / 100;
     }
+  } catch (const std::exception& e) {
+    return refuse(e.what());
   }
   try {
     SessionConfig cfg;
@@ -123,7 +162,7 @@ int main(int argc, char** argv) {
     cfg.device_log = args.device_log;
     std::string cmd;
     for (int i = 0; i < argc; ++i) cmd += (i ? " " : "") + std::string(argv[i]);
-    cfg.meta = {{"command", cmd}};
+    cfg.meta = {{"command", cmd}, {"preflight", preflight}};
     Session session(*rt, *source, *link, log, cfg);
     std::printf("gaitcast-rt: %s (%zu ch at %g Hz) -> %s -> %s; log %s\n", source->name.c_str(),
                 source->channels.size(), source->fs_hz, args.bundle.c_str(), link->spec().c_str(), log.c_str());
