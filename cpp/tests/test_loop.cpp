@@ -188,12 +188,21 @@ TEST(FixedPeriodLoop, WakeOnDataDeadlinesFollowASlowerSourceClock) {
   loop.start();
   // A source 40 % slower than the period (one boundary every 70 ms): on a fixed grid every block
   // after the second would be later than its deadline; deadlines that follow the data are not.
+  // A block is due one period + the margin (90 ms) after the previous one; this thread's own
+  // oversleeps past that (a loaded machine, a sanitizer build) are counted and allowed for.
+  std::size_t overslept = 0;
+  auto last = std::chrono::steady_clock::now();
   for (std::size_t b = 0; b < 7; ++b) {
     q.push(&raw[(99 + 25 * b) * C], b == 0 ? 1 : 25);
+    const auto now = std::chrono::steady_clock::now();
+    if (b > 0 && now - last > 85ms) ++overslept;
+    last = now;
     std::this_thread::sleep_for(70ms);
   }
   loop.stop();
   const auto st = loop.stats();
   EXPECT_EQ(n.load(), 7);
-  EXPECT_LT(st.late_data, 3u);  // a badly loaded machine may oversleep once or twice, not 5 times
+  // On a fixed 50 ms grid 5 of the 7 blocks would be late; following the data, none is unless
+  // the pushes themselves came late.
+  EXPECT_LE(st.late_data, 2u * overslept + 1u) << "overslept pushes: " << overslept;
 }
