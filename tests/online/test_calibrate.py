@@ -120,8 +120,8 @@ def test_calibration_from_lsl_with_angle_labels_from_a_second_stream(tmp_path):
     assert got["n"] == 750 and got["fs"] is None and got["angle"].size == 750   # on the EMG timeline
     t = (got["first"] + np.arange(got["n"])) / 500.0
     want = np.interp(t, np.arange(rec.angle.size) / rec.angle_fs, rec.angle)
-    # LSL stamps chunks on push; alignment within a block (10 ms) is what it can give.
-    # LSL stamps a chunk when it is pushed, so the alignment is good to about one 10 ms block:
-    # at 2x speed and a 1 Hz, 20 deg-amplitude angle that is at most ~2.5 deg.
+    # lsl-replay stamps every sample with its time on the recording's timeline, so the two
+    # streams align to float rounding however late the pushes were (a busy machine delayed them
+    # by up to a block when they were stamped on push: errors up to 4.9 deg at 2x speed).
     err = np.abs(got["angle"] - want)
-    assert np.mean(err) < 1.5 and np.max(err) < 4.0
+    assert np.max(err) < 1e-3, (np.mean(err), np.max(err))
