@@ -37,6 +37,31 @@ def test_paper_on_one_recording_trains_on_the_calibration_pieces(one_recording):
         assert a == 0 and b + 1000 <= ta                                # at least a window apart
 
 
+def test_paper_leaves_out_target_pieces_without_a_gait_cycle_and_says_so(one_recording):
+    """UCI's 8A: its calibration part holds no complete gait cycle. Under the paper's protocol those
+    pieces cannot be labelled for training, so every model trains without them (before: every unit
+    of that target failed with 'no gait cycles found'); loso still hands them to step 3."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from gaitcast.data.recording import Dataset
+
+    ds, _ = one_recording
+    target = ds.recordings[0]
+    angle = np.array(target.angle, copy=True)
+    angle[: int(0.35 * angle.size)] = 20.0                 # standing still through the calibration part
+    flat = Dataset([replace(target, angle=angle)] + ds.recordings[1:], ds.manifest)
+    p = next(s for s in protocols.make_splits(flat, "paper", k=2, spec=SPEC) if s.target == target.subject)
+    lo = next(s for s in protocols.make_splits(flat, "loso", k=2, spec=SPEC) if s.target == target.subject)
+    assert [r for r in p.train if r.subject == p.target] == [] and p.calib == []
+    assert p.notes["target_trials_in_training"] == 0
+    assert p.notes["target_trials_without_gait_cycle"] == [r.key for r in lo.calib] and len(lo.calib) >= 1
+    assert keys(p.test) == keys(lo.test)
+    other = next(s for s in protocols.make_splits(flat, "paper", k=2, spec=SPEC) if s.target != target.subject)
+    assert "target_trials_without_gait_cycle" not in other.notes
+
+
 def test_grid_expands_the_paper_protocol_over_target_trials(multi_trial):
     ds, path = multi_trial
     spec = grid.make_spec(data=str(path), protocol="paper", models=["ridge"], target_trials=[0, 1])

@@ -11,7 +11,9 @@
 - `paper`: the paper's protocol (Fu et al., Table V caption and Section III): as `loso`, but the
   target's k trials (per speed; one-recording targets: the same calibration pieces) join the
   training set of steps 1-2, and there is no step 3 (no calibration part). The test part is the
-  same as `loso`'s for the same k, so the two protocols compare on the same windows.
+  same as `loso`'s for the same k, so the two protocols compare on the same windows. A target trial
+  (or piece) without a complete gait cycle cannot be labelled for training and is left out, named in
+  the split's notes (`target_trials_without_gait_cycle`).
 - `trials`: within one subject, fold f holds out the f-th trial of every speed and trains on the
   others (the paper's 4-fold per-subject validation). A single-recording subject gets blocked
   k-fold over time instead: fold f tests the f-th of `folds` contiguous blocks and trains on the
@@ -31,7 +33,7 @@ import numpy as np
 from gaitcast.data.recording import Dataset, Recording
 from gaitcast.data.windows import WindowSpec
 from gaitcast.errors import ConfigError, DataError
-from gaitcast.data.labels import angle_on_emg_timeline
+from gaitcast.data.labels import angle_on_emg_timeline, gait_labels
 
 PROTOCOLS = ("loso", "paper", "trials")
 TARGET_TRIAL_PROTOCOLS = ("loso", "paper")  # protocols with a target-trials axis k
@@ -176,9 +178,22 @@ def paper(ds: Dataset, k: int, targets=None, calib_fraction: float = 0.3, spec: 
     calibration part, so no step 3); see the module docstring."""
     out = []
     for s in loso(ds, k, targets, calib_fraction, spec, gap_s):
-        notes = dict(s.notes, mode=f"paper ({s.notes['mode']})", target_trials_in_training=len(s.calib))
-        out.append(Split(s.fold, s.target, s.k, s.train + s.calib, [], s.test, notes))
+        # Training labels are per gait cycle; a target trial (or calibration piece) without a complete
+        # one cannot be a training recording for any model, so it is left out and the split says so.
+        usable = [r for r in s.calib if _has_gait_cycle(r)]
+        notes = dict(s.notes, mode=f"paper ({s.notes['mode']})", target_trials_in_training=len(usable))
+        if len(usable) < len(s.calib):
+            notes["target_trials_without_gait_cycle"] = [r.key for r in s.calib if r not in usable]
+        out.append(Split(s.fold, s.target, s.k, s.train + usable, [], s.test, notes))
     return out
+
+
+def _has_gait_cycle(rec: Recording) -> bool:
+    try:
+        gait_labels(rec)
+    except DataError:
+        return False
+    return True
 
 
 def trials(ds: Dataset, targets=None, folds: int | None = None, spec: WindowSpec = WindowSpec(),
