@@ -198,6 +198,9 @@ class OnlineSession:
             with sh.log_lock:
                 self.log.rewrite([{k: v for k, v in r.items() if not k.startswith("_")} for r in sh.rows])
         summary = self.summary(end_reason)
+        src_info = self.source.info()
+        if src_info is not None:
+            summary["source"] = src_info
         with sh.log_lock:
             self.log.meta["counters"] = summary["counters"]
             self.log.close(summary)
@@ -213,7 +216,7 @@ class OnlineSession:
             now = host_us()
             if blk is not None:
                 # Recorded before the push: the loop wakes on it and its sink looks it up.
-                t_data = self.anchor.data_time(blk.end_index, blk.t_arrival_us)
+                t_data = self.anchor.data_time(blk.end_index, blk.t_arrival_us, blk.t_capture_us)
                 self.path.blocks.append((blk.end_index, blk.t_arrival_us, host_us(), t_data))
                 acc = loop.push(blk.samples)
                 if acc < blk.samples.shape[0]:
@@ -230,7 +233,7 @@ class OnlineSession:
                     started = True
                     self.supervisor.enable("session start")
             elif self.source.finished:
-                return "source ended"
+                return self.source.end_reason or "source ended"
             if started and not stalled and last_data and now - last_data > self.policy.stall_s * 1e6:
                 stalled = True
                 self.counters["source_stalls"] += 1

@@ -11,14 +11,19 @@ class StreamAnchor:
     """When a block's last sample should have arrived: the sliding minimum (over the last
     `window_s`) of arrival minus stream time, plus its stream time. Blocks can arrive late, never
     early, so the minimum tracks the source's schedule (and a clock drift, within the window)
-    while a burst after a stall is recognised as old data."""
+    while a burst after a stall is recognised as old data.
+
+    Stream time is the sample count over the rate or, where the source stamps its samples (LSL:
+    `t_capture_us`), the capture time: then a stream that stops and comes back with fresh samples
+    is on time at once, where a count would call them as late as the gap was long for the
+    window's 10 s. gaitcast-rt's `Session::data_time` is the same rule."""
 
     def __init__(self, fs: float, speed: float, window_s: float = 10.0):
         self.fs, self.speed, self.window_s = float(fs), float(speed), float(window_s)
         self._offsets = collections.deque()   # (t_arrival_us, offset_us), a monotonic deque
 
-    def data_time(self, end_index: int, t_arrival_us: int) -> int:
-        stream_us = end_index / self.fs / self.speed * 1e6
+    def data_time(self, end_index: int, t_arrival_us: int, t_capture_us: int | None = None) -> int:
+        stream_us = float(t_capture_us) if t_capture_us else end_index / self.fs / self.speed * 1e6
         off = t_arrival_us - stream_us
         q = self._offsets
         while q and q[-1][1] >= off:

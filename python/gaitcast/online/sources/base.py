@@ -12,12 +12,15 @@ from gaitcast.online.errors import SourceError
 class SampleBlock:
     """`samples` (n, C) float32 raw sEMG in the bundle's units; `start_index` counts samples from
     the stream's start (a jump means samples were lost); `t_arrival_us` is the host monotonic time
-    at which the block became available to gaitcast."""
+    at which the block became available to gaitcast. `t_capture_us`, where the source stamps its
+    samples (LSL), is when the block's last sample was captured, on the same host clock: the stale
+    rule then judges lateness by it instead of by the sample count (stream_clock.StreamAnchor)."""
 
     samples: np.ndarray
     start_index: int
     t_arrival_us: int
     timestamps: np.ndarray | None = None   # the source's own per-sample times (LSL), if any
+    t_capture_us: int | None = None
 
     @property
     def end_index(self) -> int:
@@ -26,19 +29,25 @@ class SampleBlock:
 
 class Source:
     """Base of the sample sources. `read(timeout_s)` returns the next block, or None when nothing
-    arrived within the timeout (a stall) or the stream ended (`finished` tells which)."""
+    arrived within the timeout (a stall) or the stream ended (`finished` tells which; then
+    `end_reason`, if set, says why, e.g. "source lost")."""
 
     name = "source"
     channels: tuple[str, ...] = ()
     fs: float = 0.0
     units: str = "V"
     finished = False
+    end_reason = ""
 
     def read(self, timeout_s: float) -> SampleBlock | None:  # pragma: no cover - interface
         raise NotImplementedError
 
     def close(self) -> None:
         pass
+
+    def info(self) -> dict | None:
+        """What the source reports about itself in the session summary (`summary.source`), if any."""
+        return None
 
     def true_angle(self):
         """(angle_deg array, fs) of the ground truth on the stream's clock, or None if unknown."""

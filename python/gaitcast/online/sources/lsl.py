@@ -4,8 +4,19 @@ The stream is found by name on this machine only (see gaitcast.online.lsl_env); 
 nominal rate and units (from the stream's <desc><channels>) are checked against the bundle before
 the first sample is used. LSL carries data over TCP, so samples are not lost in transit: the sample
 index is the count received, and a stall shows as blocks that arrive late.
+
+Timing and recovery follow gaitcast-rt's LSL source (cpp/rt/lsl_source.cpp), so both hosts apply
+one policy. Each block carries its last sample's capture time: its LSL stamp plus the inlet's
+time correction (refreshed every 2 s), mapped from liblsl's clock to gaitcast.clock's by an offset
+measured around one `local_clock()` call; the session's stale rule judges lateness by it. The
+inlet recovers: an outlet that vanishes delivers nothing (the stall policy: hold, then SAFE), one
+that comes back with the same source_id is reconnected by liblsl and its fresh samples re-enable
+the joint; a stream liblsl cannot recover (no source_id) ends the session as "source lost".
 """
 from __future__ import annotations
+
+import array
+import os
 
 import numpy as np
 
@@ -29,16 +40,20 @@ class LslSource(Source):
     def __init__(self, stream_name: str, resolve_timeout_s: float = 5.0, lsl_config=None,
                  max_chunk: int = 0):
         pylsl = import_pylsl(lsl_config)
-        from pylsl.util import LostError  # deferred: pylsl (lsl extra)
-        self._lost_error = LostError
+        from pylsl.util import LostError, TimeoutError as LslTimeout  # deferred: pylsl (lsl extra)
+        self._lost_error, self._timeout_error = LostError, LslTimeout
         found = pylsl.resolve_byprop("name", stream_name, 1, resolve_timeout_s)
         if not found:
             raise SourceError(f"lsl:{stream_name}: no LSL stream of that name on this machine within "
                               f"{resolve_timeout_s:g} s; start it (e.g. `gaitcast lsl-replay FILE --name "
                               f"{stream_name}`) or check the name")
         self.name = f"lsl:{stream_name}"
-        self._inlet = pylsl.StreamInlet(found[0], max_buflen=30, max_chunklen=max_chunk, recover=False)
+        # recover=True: a vanished outlet with the same source_id is reconnected (the stall policy
+        # holds, then goes SAFE, meanwhile); 30 s of buffer. As gaitcast-rt's inlet.
+        self._pylsl = pylsl
+        self._inlet = pylsl.StreamInlet(found[0], max_buflen=30, max_chunklen=max_chunk, recover=True)
         info = self._inlet.info(timeout=resolve_timeout_s)
+        self._source_id, self._hostname = info.source_id(), info.hostname()
         n = info.channel_count()
         labels, units = _channel_desc(info)
         if len(labels) != n or any(not s for s in labels):
@@ -58,23 +73,73 @@ class LslSource(Source):
                               "double64; publish sEMG as floating point")
         # liblsl writes straight into this buffer (up to 1 s per pull), in the stream's own dtype.
         self._buf = np.empty((max(1, int(self.fs)), n), dtype=dtypes[info.channel_format()])
+        self._format = "float32" if info.channel_format() == pylsl.cf_float32 else "double64"
         self._count = 0
+        self._correction_s = None           # the last time correction; None: no estimate yet
+        self._correction_range = (0.0, 0.0)
+        self._stamp_capture = False
+        self._delays_ms = array.array("d")  # capture -> arrival per block
         self._inlet.open_stream(timeout=resolve_timeout_s)
+        self._refresh_clock(resolve_timeout_s)
+
+    def _refresh_clock(self, timeout_s: float) -> None:
+        self._last_refresh_us = host_us()
+        # liblsl's clock against gaitcast.clock's, measured (not assumed equal): the midpoint of
+        # a reading of ours on either side of one of liblsl's.
+        t0 = host_us()
+        lsl_now = self._pylsl.local_clock()
+        t1 = host_us()
+        self._lsl_to_host_us = (t0 + t1) / 2 - lsl_now * 1e6
+        try:
+            c = self._inlet.time_correction(timeout=timeout_s)
+        except (self._timeout_error, self._lost_error):
+            return                          # no estimate yet, or reconnecting: keep the last one
+        lo, hi = self._correction_range
+        self._correction_range = (min(lo, c), max(hi, c)) if self._correction_s is not None else (c, c)
+        self._correction_s = c
 
     def read(self, timeout_s: float = 1.0) -> SampleBlock | None:
         try:
             _, ts = self._inlet.pull_chunk(timeout=timeout_s, max_samples=self._buf.shape[0],
                                            dest_obj=self._buf, min_samples=1)
-        except self._lost_error:
+        except self._lost_error:            # liblsl cannot recover this stream
             self.finished = True
+            self.end_reason = "source lost"
             return None
         if len(ts) == 0:
             return None
         t_arr = host_us()
         x = self._buf[:len(ts)].astype(np.float32)
         blk = SampleBlock(x, self._count, t_arr, np.asarray(ts, dtype=np.float64))
+        if t_arr - self._last_refresh_us > 2_000_000:
+            self._refresh_clock(0.0)
+        # Capture times from the first block on, or never: the session's anchor must not mix them
+        # with sample counts.
+        if self._count == 0:
+            self._stamp_capture = self._correction_s is not None
         self._count += len(ts)
+        if self._stamp_capture and ts[-1] > 0:
+            capture_us = (ts[-1] + self._correction_s) * 1e6 + self._lsl_to_host_us
+            blk.t_capture_us = int(round(capture_us))
+            self._delays_ms.append((t_arr - capture_us) / 1000.0)
         return blk
+
+    def info(self) -> dict:
+        """summary.source: the library, the stream, the time correction and capture -> arrival
+        per block (gaitcast-rt reports the same keys)."""
+        pylsl = self._pylsl
+        v = pylsl.library_version()
+        out = {"kind": "lsl", "library_version": f"{v // 100}.{v % 100}",
+               "config": os.environ.get("LSLAPICFG", ""), "source_id": self._source_id,
+               "hostname": self._hostname, "channel_format": self._format, "samples": self._count}
+        if self._correction_s is not None:
+            lo, hi = self._correction_range
+            out["time_correction_ms"] = {"last": self._correction_s * 1e3, "min": lo * 1e3, "max": hi * 1e3}
+        if len(self._delays_ms):
+            d = np.frombuffer(self._delays_ms, dtype=np.float64)
+            out["capture_to_arrival_ms"] = {"blocks": int(d.size), "p50": float(np.percentile(d, 50)),
+                                            "p99": float(np.percentile(d, 99)), "max": float(d.max())}
+        return out
 
     def close(self) -> None:
         inlet, self._inlet = getattr(self, "_inlet", None), None

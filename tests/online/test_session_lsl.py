@@ -1,0 +1,184 @@
+"""gaitcast run's LSL inlet through the session, against pylsl outlets of this process on the
+loopback-only configuration and the simulator over a pty: a stream that pauses and resumes, an
+outlet that closes and comes back with the same source_id, and one that cannot come back. The
+policy is gaitcast-rt's (tests/rt/test_rt_lsl.py): hold, SAFE, then re-enabled as soon as fresh
+samples arrive, judged by their LSL capture stamps."""
+import threading
+import time
+
+import numpy as np
+
+from session_fixtures import bundle_recording
+from test_session import _check_bookkeeping, _run
+from gaitcast.online import lsl_env
+
+pylsl = lsl_env.import_pylsl()     # conftest.py has pointed LSLAPICFG at the loopback-only file
+FS = 500.0
+
+
+def _outlet(name, source_id):
+    info = pylsl.StreamInfo(name, "EMG", 3, FS, pylsl.cf_float32, source_id)
+    chans = info.desc().append_child("channels")
+    for c in ("RF", "VL", "BF"):
+        ch = chans.append_child("channel")
+        ch.append_child_value("label", c)
+        ch.append_child_value("unit", "V")
+    return pylsl.StreamOutlet(info, chunk_size=0, max_buffered=30)
+
+
+class Feeder(threading.Thread):
+    """Pushes x at an amplifier's pace (5-sample chunks on absolute deadlines, stamped by liblsl
+    when pushed). pause=(AT_S, DUR_S): nothing is pushed for DUR_S from stream second AT_S, and
+    the samples after it follow on a schedule shifted by DUR_S (an amplifier that stopped
+    delivering, then went on). stop_after_s: stop pushing at that stream second."""
+
+    def __init__(self, outlet, x, pause=None, stop_after_s=None):
+        super().__init__(daemon=True)
+        self.outlet, self.x, self.pause, self.stop_after_s = outlet, x, pause, stop_after_s
+        self.t_pause = self.t_resume = None
+        self._halt = False
+
+    def stop(self):
+        self._halt = True
+
+    def run(self):
+        t0 = time.monotonic()
+        for k in range(0, self.x.shape[0], 5):
+            if self._halt or (self.stop_after_s is not None and k / FS >= self.stop_after_s):
+                break
+            shift = 0.0
+            if self.pause is not None and k / FS >= self.pause[0]:
+                shift = self.pause[1]
+                if self.t_pause is None:
+                    self.t_pause = time.monotonic_ns() // 1000
+            time.sleep(max(0.0, t0 + shift + (k + 5) / FS - time.monotonic()))
+            if shift and self.t_resume is None:
+                self.t_resume = time.monotonic_ns() // 1000
+            self.outlet.push_chunk(self.x[k:k + 5])
+
+
+def _session(tmp_path, name, feeders, duration_s, after_start=None):
+    """Open `lsl:name`, start the feeders, run the session for duration_s over the UART simulator;
+    `after_start` runs on a thread once the session is running (to close/reopen outlets)."""
+    from gaitcast.online.policy import FaultPolicy
+    from gaitcast.online.sources.lsl import LslSource
+
+    src = LslSource(name, resolve_timeout_s=10)
+    for f in feeders:
+        f.start()
+    helper = threading.Thread(target=after_start, daemon=True) if after_start else None
+    if helper:
+        helper.start()
+    try:
+        out = _run(tmp_path, "uart", source=src, duration_s=duration_s,
+                   fault_policy=FaultPolicy(telemetry_wait_s=2.0))
+    finally:
+        for f in feeders:
+            f.stop()
+            f.join(5)
+        if helper:
+            helper.join(30)
+        src.close()
+    return out
+
+
+def _events(log):
+    return log.meta["events"]
+
+
+def _first(log, kind, after=0):
+    return next(e["t_us"] for e in _events(log) if e["kind"] == kind and e["t_us"] >= after)
+
+
+def _check_gap_policy(log, rt):
+    """hold (flag 8, the last target repeated), SAFE, nothing sent while no data comes, then
+    re-enabled within a few periods of the stream's return and targets flowing again."""
+    kinds = [e["kind"] for e in _events(log)]
+    for k in ("source_stall", "hold", "safe_state", "source_resumed"):
+        assert k in kinds, (k, kinds)
+    t_stall = _first(log, "source_stall")
+    t_safe = _first(log, "safe_state", t_stall)
+    t_back = _first(log, "source_resumed", t_safe)
+    c = log.columns
+    act, w = c["action"], c["t_written_us"]
+    held = act == "held"
+    assert held.sum() >= 3 and np.all(c["flags"][held].astype(int) & 8)
+    out = np.flatnonzero((act == "sent") | held)
+    for a, b in zip(out[:-1], out[1:]):
+        if held[b]:
+            assert c["angle_deg"][b] == c["angle_deg"][a]       # a hold never jumps
+    # Nothing fresh is sent while the stream is silent, and nothing at all once SAFE.
+    assert not ((w > t_stall) & (w < t_back) & (act == "sent")).any()
+    assert not ((w > t_safe) & (w < t_back) & held).any()
+    # Back: the fresh samples are on time by their capture stamps, so the joint is re-enabled at
+    # the next clean prediction: within 10 periods (a sample count would call them stale for 10 s).
+    t_en = _first(log, "enabled", t_back)
+    assert t_en - t_back < 10 * rt.stride / rt.fs * 1e6, (t_en - t_back) / 1000
+    assert ((w > t_back) & (act == "sent")).sum() >= 10
+
+
+def test_a_paused_lsl_stream_is_re_enabled_within_a_few_periods(tmp_path):
+    rec = bundle_recording(repeats=3)                            # 9 s at 500 Hz
+    x = np.ascontiguousarray(rec.emg, dtype=np.float32)
+    name = "gc-session-pause"
+    feed = Feeder(_outlet(name, "gc-session-pause-id"), x, pause=(2.0, 1.0))
+    s, log, dev, rt = _session(tmp_path, name, [feed], duration_s=5.5)
+    _check_gap_policy(log, rt)
+    _check_bookkeeping(log, rt, s)
+    assert s["end_reason"] == "duration reached"
+    assert s["telemetry_received"] == s["targets_sent"] + s["targets_held"]
+    assert dev.get("state", 0) == 0
+    # The source's own timing report: capture -> arrival per block, and the time correction.
+    src = log.meta["summary"]["source"]
+    assert src["kind"] == "lsl" and src["source_id"] == "gc-session-pause-id"
+    assert src["capture_to_arrival_ms"]["blocks"] > 100
+    assert 0 <= src["capture_to_arrival_ms"]["p50"] < 50
+    assert abs(src["time_correction_ms"]["last"]) < 5            # the same machine's clock
+
+
+def test_an_lsl_outlet_reopened_with_the_same_source_id_resumes(tmp_path):
+    rec = bundle_recording(repeats=3)
+    x = np.ascontiguousarray(rec.emg, dtype=np.float32)
+    name, sid = "gc-session-vanish", "gc-session-vanish-id"
+    holder = {"outlet": _outlet(name, sid)}
+    first = Feeder(holder["outlet"], x, stop_after_s=2.0)
+
+    def reopen():
+        first.join(30)
+        first.outlet = None
+        holder.pop("outlet")                  # the last reference: the outlet closes
+        time.sleep(1.5)
+        back = _outlet(name, sid)             # the same source_id: liblsl reconnects the inlet
+        holder["again"] = again = Feeder(back, x[int(3.5 * FS):])
+        again.start()
+
+    try:
+        s, log, dev, rt = _session(tmp_path, name, [first], duration_s=6.0, after_start=reopen)
+    finally:
+        if "again" in holder:
+            holder["again"].stop()
+            holder["again"].join(5)
+    assert s["end_reason"] == "duration reached", s["end_reason"]
+    _check_gap_policy(log, rt)
+    _check_bookkeeping(log, rt, s)
+    assert dev.get("state", 0) == 0
+
+
+def test_an_lsl_stream_that_cannot_recover_ends_the_session_as_source_lost(tmp_path):
+    """An outlet without a source_id cannot be found again: its loss ends the session."""
+    rec = bundle_recording(repeats=3)
+    x = np.ascontiguousarray(rec.emg, dtype=np.float32)
+    name = "gc-session-lost"
+    holder = {"outlet": _outlet(name, "")}
+    feed = Feeder(holder["outlet"], x, stop_after_s=2.0)
+
+    def close():
+        feed.join(30)
+        feed.outlet = None
+        holder.pop("outlet")
+
+    s, log, dev, rt = _session(tmp_path, name, [feed], duration_s=20.0, after_start=close)
+    assert s["end_reason"] == "source lost", s["end_reason"]
+    assert s["targets_sent"] >= 10
+    assert dev.get("state", 0) == 0                 # DISABLEd on the way out
+    assert log.meta["summary"]["source"]["source_id"] == ""
