@@ -3,6 +3,8 @@ loopback-only configuration and the simulator over a pty: a stream that pauses a
 outlet that closes and comes back with the same source_id, and one that cannot come back. The
 policy is gaitcast-rt's (tests/rt/test_rt_lsl.py): hold, SAFE, then re-enabled as soon as fresh
 samples arrive, judged by their LSL capture stamps."""
+import io
+import re
 import threading
 import time
 
@@ -10,6 +12,7 @@ import numpy as np
 
 from session_fixtures import bundle_recording
 from test_session import _check_bookkeeping, _run
+from gaitcast.cli.cmd_run import print_summary
 from gaitcast.online import lsl_env
 
 pylsl = lsl_env.import_pylsl()     # conftest.py has pointed LSLAPICFG at the loopback-only file
@@ -134,6 +137,9 @@ def test_a_paused_lsl_stream_is_re_enabled_within_a_few_periods(tmp_path):
     assert src["capture_to_arrival_ms"]["blocks"] > 100
     assert 0 <= src["capture_to_arrival_ms"]["p50"] < 50
     assert abs(src["time_correction_ms"]["last"]) < 5            # the same machine's clock
+    out = io.StringIO()
+    print_summary(s, out)
+    assert re.search(r"LSL \d+\.\d+: capture -> arrival p50 [0-9.]+ ms", out.getvalue()), out.getvalue()
 
 
 def test_an_lsl_outlet_reopened_with_the_same_source_id_resumes(tmp_path):

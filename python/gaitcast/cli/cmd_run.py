@@ -82,6 +82,12 @@ def print_summary(s: dict, out=sys.stdout) -> None:
     ev = {k[6:]: v for k, v in s["counters"].items() if k.startswith("event_")}
     if ev:
         print("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(ev.items())), file=out)
+    src = s.get("source") or {}
+    if "capture_to_arrival_ms" in src:       # gaitcast-rt prints the same line
+        d, tc = src["capture_to_arrival_ms"], src.get("time_correction_ms") or {}
+        print(f"  LSL {src['library_version']}: capture -> arrival p50 {f(d['p50'], 3)} ms, p99 "
+              f"{f(d['p99'], 3)} ms, max {f(d['max'], 3)} ms (time correction {f(tc.get('last'), 3)} ms)",
+              file=out)
 
 
 def run(args) -> int:
