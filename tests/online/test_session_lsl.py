@@ -116,6 +116,7 @@ def _check_gap_policy(log, rt):
     # Back: the fresh samples are on time by their capture stamps, so the joint is re-enabled at
     # the next clean prediction: within 10 periods (a sample count would call them stale for 10 s).
     t_en = _first(log, "enabled", t_back)
+    print(f"re-enabled {(t_en - t_back) / 1000:.1f} ms after the stream's return")   # pytest -s
     assert t_en - t_back < 10 * rt.stride / rt.fs * 1e6, (t_en - t_back) / 1000
     assert ((w > t_back) & (act == "sent")).sum() >= 10
 
