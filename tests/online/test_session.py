@@ -56,10 +56,16 @@ def _check_bookkeeping(log, rt, s):
     ang = c["angle_deg"][sent]
     assert ang.min() >= lim["min_angle_deg"] - 1e-3 and ang.max() <= lim["max_angle_deg"] + 1e-3
     # The rate limit holds between consecutive predictions (a stale one in between is not sent).
+    # A re-enable re-seeds the runtime from the joint's measured angle: the pair around it is
+    # limited from that angle instead (test_first_target_is_rate_limited_from_the_device_angle).
     pred = np.isfinite(c["sample_index"])
     order = np.argsort(c["sample_index"][pred])
     si, pa = c["sample_index"][pred][order], c["angle_deg"][pred][order]
     consecutive = np.diff(si) == rt.stride
+    tr = c["t_ready_us"][pred][order]
+    period_us = rt.stride / rt.fs * 1e6
+    for t_en in [e["t_us"] for e in log.meta["events"] if e["kind"] == "enabled"][1:]:
+        consecutive &= ~((tr[:-1] - period_us < t_en) & (t_en < tr[1:] + period_us))
     step = lim["max_rate_deg_s"] * rt.stride / rt.fs
     assert np.all(np.abs(np.diff(pa))[consecutive] <= step + 1e-3)
 
