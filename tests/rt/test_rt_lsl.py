@@ -197,7 +197,7 @@ def test_missing_liblsl_is_refused_with_where_to_get_it(tmp_path, rt_exe, rt_env
 
 
 def test_a_vanished_stream_holds_goes_safe_and_resumes_when_it_returns(tmp_path, rt_exe, lsl_env_rt):
-    rec = recording_csv(tmp_path / "data", repeats=2)
+    rec = recording_csv(tmp_path / "data", repeats=4)
     x = _samples(rec)
     outlet = _outlet("gc-rt-vanish", source_id="gc-rt-vanish-id")
     go = threading.Event()
@@ -206,7 +206,9 @@ def test_a_vanished_stream_holds_goes_safe_and_resumes_when_it_returns(tmp_path,
     sim = simulator(tmp_path / "sim", "uart")
     try:
         p = start_rt(rt_exe, lsl_env_rt, "--bundle", BUNDLE, "--source", "lsl:gc-rt-vanish?timeout=10", "--sink",
-                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "6", "--quiet")
+                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "9", "--quiet")
+        # 9 s: liblsl reconnects 0.8 to 2.8 s after the new outlet appears (it resolves the
+        # source_id again in waves; tests/online/test_session_lsl.py), so 6 s could end first.
         _wait_started(p, go)
         assert go.wait(30)
         feed.join(30)
@@ -244,3 +246,38 @@ def test_a_vanished_stream_holds_goes_safe_and_resumes_when_it_returns(tmp_path,
     assert ((w > t_back) & (c["action"] == "sent")).sum() >= 10
     assert log.meta["summary"]["end_reason"] == "duration reached"
     assert dev.get("state") == 0
+
+
+def test_a_stream_that_cannot_recover_ends_the_session_as_source_lost(tmp_path, rt_exe, lsl_env_rt):
+    """An outlet without a source_id cannot be found again: its loss ends the session, DISABLE,
+    exit 0 (as gaitcast run: tests/online/test_session_lsl.py)."""
+    rec = recording_csv(tmp_path / "data", repeats=2)
+    x = _samples(rec)
+    info = pylsl.StreamInfo("gc-rt-lost", "EMG", 3, FS, pylsl.cf_float32, "")
+    chans = info.desc().append_child("channels")
+    for c in ("RF", "VL", "BF"):
+        ch = chans.append_child("channel")
+        ch.append_child_value("label", c)
+        ch.append_child_value("unit", "V")
+    outlet = pylsl.StreamOutlet(info, chunk_size=0, max_buffered=30)
+    go = threading.Event()
+    feed = Feeder(outlet, x, go, stop_after_s=2.0)
+    feed.start()
+    sim = simulator(tmp_path / "sim", "uart")
+    try:
+        p = start_rt(rt_exe, lsl_env_rt, "--bundle", BUNDLE, "--source", "lsl:gc-rt-lost?timeout=10", "--sink",
+                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "20", "--quiet")
+        _wait_started(p, go)
+        assert go.wait(30)
+        feed.join(30)
+        del outlet, feed                   # the outlet closes and cannot come back
+        err = p.stderr.read()
+        p.wait(30)
+    finally:
+        dev = sim.stop()
+    assert p.returncode == 0, err
+    log = load_session(tmp_path / "s")
+    assert log.meta["summary"]["end_reason"] == "source lost"
+    assert log.meta["summary"]["source"]["source_id"] == ""
+    assert (log.columns["action"] == "sent").sum() >= 10
+    assert dev.get("state", 0) in (0, 2)   # IDLE (DISABLE), or SAFE if its watchdog tripped first
