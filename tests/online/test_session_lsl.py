@@ -35,9 +35,11 @@ class Feeder(threading.Thread):
     the samples after it follow on a schedule shifted by DUR_S (an amplifier that stopped
     delivering, then went on). stop_after_s: stop pushing at that stream second."""
 
-    def __init__(self, outlet, x, pause=None, stop_after_s=None):
+    def __init__(self, outlet, x, pause=None, stop_after_s=None, burst=None):
         super().__init__(daemon=True)
         self.outlet, self.x, self.pause, self.stop_after_s = outlet, x, pause, stop_after_s
+        self.burst = burst      # (AT_S, DUR_S): chunks held back, then pushed at once, stamped
+        self._held = []         # when they were due (an amplifier's buffer after a stall)
         self.t_pause = self.t_resume = None
         self._halt = False
 
@@ -57,6 +59,14 @@ class Feeder(threading.Thread):
             time.sleep(max(0.0, t0 + shift + (k + 5) / FS - time.monotonic()))
             if shift and self.t_resume is None:
                 self.t_resume = time.monotonic_ns() // 1000
+            if self.burst is not None and self.burst[0] <= k / FS < sum(self.burst):
+                self._held.append((self.x[k:k + 5], pylsl.local_clock()))
+                continue
+            if self._held:                # one push, so that one pull of the inlet gets it all
+                xs = np.concatenate([h[0] for h in self._held])
+                stamps = [st - (len(h) - 1 - j) / FS for h, st in self._held for j in range(len(h))]
+                self.outlet.push_chunk(np.ascontiguousarray(xs), stamps)
+                self._held = []
             self.outlet.push_chunk(self.x[k:k + 5])
 
 
@@ -151,6 +161,27 @@ def test_a_paused_lsl_stream_is_re_enabled_within_a_few_periods(tmp_path):
     out = io.StringIO()
     print_summary(s, out)
     assert re.search(r"LSL \d+\.\d+: capture -> arrival p50 [0-9.]+ ms", out.getvalue()), out.getvalue()
+
+
+def test_a_backlog_released_at_once_is_judged_by_each_samples_capture(tmp_path):
+    """300 ms of samples held back and pushed together, stamped when they were captured: one
+    pull of the inlet holds them all, yet every stride boundary in them older than a period when
+    it arrives is stale, not sent in a burst (the source hands a pull on in 10 ms blocks)."""
+    rec = bundle_recording(repeats=2)
+    x = np.ascontiguousarray(rec.emg, dtype=np.float32)
+    name = "gc-session-burst"
+    feed = Feeder(_outlet(name, "gc-session-burst-id"), x, burst=(2.0, 0.3))
+    s, log, dev, rt = _session(tmp_path, name, [feed], duration_s=4.0)
+    c = log.columns
+    t = c["t_stream_s"]
+    period_s = rt.stride / rt.fs
+    old = (t >= 2.0) & (t < 2.3 - period_s - 0.01)     # released more than a period after capture
+    assert old.sum() >= 4
+    assert not (c["action"][old] == "sent").any(), c["action"][old]
+    assert (c["action"][old] == "stale").all()
+    assert ((t > 2.4) & (c["action"] == "sent")).sum() >= 10          # on time again after it
+    assert s["end_reason"] == "duration reached"
+    assert _not_driving(dev)
 
 
 def test_an_lsl_outlet_reopened_with_the_same_source_id_resumes(tmp_path):

@@ -16,6 +16,7 @@ the joint; a stream liblsl cannot recover (no source_id) ends the session as "so
 from __future__ import annotations
 
 import array
+import collections
 import os
 
 import numpy as np
@@ -79,6 +80,8 @@ class LslSource(Source):
         self._correction_range = (0.0, 0.0)
         self._stamp_capture = False
         self._delays_ms = array.array("d")  # capture -> arrival per block
+        self._piece = max(1, int(round(self.fs / 100)))   # 10 ms blocks out of a larger pull
+        self._pending = collections.deque()
         self._inlet.open_stream(timeout=resolve_timeout_s)
         self._refresh_clock(resolve_timeout_s)
 
@@ -99,6 +102,8 @@ class LslSource(Source):
         self._correction_s = c
 
     def read(self, timeout_s: float = 1.0) -> SampleBlock | None:
+        if self._pending:
+            return self._pending.popleft()
         try:
             _, ts = self._inlet.pull_chunk(timeout=timeout_s, max_samples=self._buf.shape[0],
                                            dest_obj=self._buf, min_samples=1)
@@ -106,23 +111,33 @@ class LslSource(Source):
             self.finished = True
             self.end_reason = "source lost"
             return None
-        if len(ts) == 0:
+        n = len(ts)
+        if n == 0:
             return None
         t_arr = host_us()
-        x = self._buf[:len(ts)].astype(np.float32)
-        blk = SampleBlock(x, self._count, t_arr, np.asarray(ts, dtype=np.float64))
+        x = self._buf[:n].astype(np.float32)
+        ts = np.asarray(ts, dtype=np.float64)
         if t_arr - self._last_refresh_us > 2_000_000:
             self._refresh_clock(0.0)
         # Capture times from the first block on, or never: the session's anchor must not mix them
         # with sample counts.
         if self._count == 0:
             self._stamp_capture = self._correction_s is not None
-        self._count += len(ts)
-        if self._stamp_capture and ts[-1] > 0:
-            capture_us = (ts[-1] + self._correction_s) * 1e6 + self._lsl_to_host_us
-            blk.t_capture_us = int(round(capture_us))
-            self._delays_ms.append((t_arr - capture_us) / 1000.0)
-        return blk
+        # One pull can hold a backlog (up to 1 s, released at once after a stall): it is handed on
+        # in blocks of at most 10 ms, each stamped by its own last sample, so the stale rule judges
+        # each stride boundary by when its own data was captured (or due), not by the backlog's
+        # newest sample. Otherwise the backlog's old boundaries would all pass as on time and go
+        # out in a burst.
+        for a in range(0, n, self._piece):
+            b = min(n, a + self._piece)
+            blk = SampleBlock(x[a:b], self._count + a, t_arr, ts[a:b])
+            if self._stamp_capture and ts[b - 1] > 0:
+                capture_us = (ts[b - 1] + self._correction_s) * 1e6 + self._lsl_to_host_us
+                blk.t_capture_us = int(round(capture_us))
+                self._delays_ms.append((t_arr - capture_us) / 1000.0)
+            self._pending.append(blk)
+        self._count += n
+        return self._pending.popleft()
 
     def info(self) -> dict:
         """summary.source: the library, the stream, the time correction and capture -> arrival
