@@ -83,6 +83,7 @@ LslSource::LslSource(std::shared_ptr<LslLibrary> lib, const std::string& stream,
   const std::size_t rows = std::max<std::size_t>(1, static_cast<std::size_t>(fs_hz));
   buf_.resize(rows * C_);
   ts_.resize(rows);
+  piece_ = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(fs_hz / 100.0)));
   a.open_stream(inlet_, timeout_s, &ec);
   if (ec != 0)
     throw std::runtime_error(name + ": could not subscribe to the stream (liblsl error " + std::to_string(ec) + ")");
@@ -115,6 +116,11 @@ void LslSource::refresh_clock(double timeout_s) {
 }
 
 std::optional<Block> LslSource::read(double timeout_s) {
+  if (!pending_.empty()) {
+    Block b = std::move(pending_.front());
+    pending_.pop_front();
+    return b;
+  }
   if (finished) return std::nullopt;
   const LslApi& a = lib_->api();
   std::int32_t ec = 0;
@@ -130,21 +136,29 @@ std::optional<Block> LslSource::read(double timeout_s) {
   const std::size_t rows = ts_.size();
   ec = 0;
   got += a.pull_chunk_f(inlet_, buf_.data() + C_, ts_.data() + 1, (rows - 1) * C_, rows - 1, 0.0, &ec);
-  Block b;
-  b.t_arrival_us = now_us();
+  const std::int64_t t_arrival = now_us();
   const std::size_t n = got / C_;
-  b.samples.assign(buf_.begin(), buf_.begin() + static_cast<long>(n * C_));
-  b.start_index = next_index_;
-  next_index_ += static_cast<std::int64_t>(n);
-  if (b.t_arrival_us - last_refresh_us_ > 2000000) refresh_clock(0.0);
+  if (t_arrival - last_refresh_us_ > 2000000) refresh_clock(0.0);
   // Capture times from the first block on, or never: the session's anchor must not mix them with
   // sample counts.
-  if (next_index_ == static_cast<std::int64_t>(n)) stamp_capture_ = have_correction_;
-  if (stamp_capture_ && ts_[n - 1] > 0) {
-    const double capture_us = (ts_[n - 1] + correction_s_) * 1e6 + static_cast<double>(lsl_to_host_us_);
-    b.t_capture_us = std::llround(capture_us);
-    delays_ms_.push_back((static_cast<double>(b.t_arrival_us) - capture_us) / 1000.0);
+  if (next_index_ == 0) stamp_capture_ = have_correction_;
+  // A backlog in one pull goes on in 10 ms blocks, each judged by its own last sample.
+  for (std::size_t i = 0; i < n; i += piece_) {
+    const std::size_t j = std::min(n, i + piece_);
+    Block b;
+    b.t_arrival_us = t_arrival;
+    b.samples.assign(buf_.begin() + static_cast<long>(i * C_), buf_.begin() + static_cast<long>(j * C_));
+    b.start_index = next_index_ + static_cast<std::int64_t>(i);
+    if (stamp_capture_ && ts_[j - 1] > 0) {
+      const double capture_us = (ts_[j - 1] + correction_s_) * 1e6 + static_cast<double>(lsl_to_host_us_);
+      b.t_capture_us = std::llround(capture_us);
+      delays_ms_.push_back((static_cast<double>(t_arrival) - capture_us) / 1000.0);
+    }
+    pending_.push_back(std::move(b));
   }
+  next_index_ += static_cast<std::int64_t>(n);
+  Block b = std::move(pending_.front());
+  pending_.pop_front();
   return b;
 }
 

@@ -8,7 +8,10 @@
 // times, mapped to this host's CLOCK_MONOTONIC with lsl_time_correction and a measured offset to
 // lsl_local_clock) give each block's capture time: the session judges lateness (the stale rule)
 // against capture time instead of the sample count (session.cpp data_time), and session.json
-// reports the capture -> arrival delay ("source" -> "capture_to_arrival_ms").
+// reports the capture -> arrival delay ("source" -> "capture_to_arrival_ms"). One pull (up to 1 s: a
+// backlog released at once after a stall) is handed on in blocks of at most 10 ms, each stamped by
+// its own last sample, so the stale rule judges every stride boundary by its own data's capture
+// time, not by the backlog's newest sample (which would let the old boundaries out in a burst).
 //
 // A stream that vanishes (its outlet closed, its program killed) delivers nothing: the session's
 // stall policy applies (HOLD up to 0.5 s, then SAFE), and liblsl reconnects if an outlet with the
@@ -17,6 +20,7 @@
 // A stream liblsl cannot recover (no source_id) ends the session ("source lost").
 #pragma once
 
+#include <deque>
 #include <memory>
 
 #include "lsl_library.hpp"
@@ -47,6 +51,8 @@ class LslSource : public Source {
   bool have_correction_ = false, stamp_capture_ = false;
   std::int64_t lsl_to_host_us_ = 0, last_refresh_us_ = 0;
   std::vector<double> delays_ms_;
+  std::size_t piece_ = 1;             // rows per block handed on: 10 ms
+  std::deque<Block> pending_;         // the rest of the last pull
 };
 
 }  // namespace gaitcast::rt

@@ -281,3 +281,59 @@ def test_a_stream_that_cannot_recover_ends_the_session_as_source_lost(tmp_path, 
     assert log.meta["summary"]["source"]["source_id"] == ""
     assert (log.columns["action"] == "sent").sum() >= 10
     assert dev.get("state", 0) in (0, 2)   # IDLE (DISABLE), or SAFE if its watchdog tripped first
+
+
+class BurstFeeder(Feeder):
+    """As Feeder, but the chunks due in [at_s, at_s + dur_s) are held back and then pushed in one
+    push_chunk, stamped when they were due (an amplifier's buffer released after a stall)."""
+
+    def __init__(self, outlet, x, go, at_s, dur_s):
+        super().__init__(outlet, x, go)
+        self.at_s, self.dur_s = at_s, dur_s
+
+    def run(self):
+        self.go.wait(60)
+        t0 = time.monotonic()
+        held = []
+        for k in range(0, self.x.shape[0], 5):
+            time.sleep(max(0.0, t0 + (k + 5) / FS - time.monotonic()))
+            if self.at_s <= k / FS < self.at_s + self.dur_s:
+                held.append((self.x[k:k + 5], pylsl.local_clock()))
+                continue
+            if held:
+                xs = np.concatenate([h[0] for h in held])
+                stamps = [st - (len(h) - 1 - j) / FS for h, st in held for j in range(len(h))]
+                self.outlet.push_chunk(np.ascontiguousarray(xs), stamps)
+                held = []
+            self.outlet.push_chunk(self.x[k:k + 5])
+
+
+def test_a_backlog_released_at_once_is_judged_by_each_samples_capture(tmp_path, rt_exe, lsl_env_rt):
+    """300 ms held back and pushed at once: one pull holds it, yet every stride boundary in it
+    older than a period on arrival is stale, not sent in a burst (as gaitcast run's inlet:
+    tests/online/test_session_lsl.py)."""
+    rec = recording_csv(tmp_path / "data", repeats=2)
+    x = _samples(rec)
+    outlet = _outlet("gc-rt-burst")
+    go = threading.Event()
+    feed = BurstFeeder(outlet, x, go, 2.0, 0.3)
+    feed.start()
+    sim = simulator(tmp_path / "sim", "uart")
+    try:
+        p = start_rt(rt_exe, lsl_env_rt, "--bundle", BUNDLE, "--source", "lsl:gc-rt-burst?timeout=10", "--sink",
+                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "4", "--quiet")
+        _wait_started(p, go)
+        assert go.wait(30)
+        err = p.stderr.read()
+        p.wait(60)
+        feed.join(30)
+    finally:
+        dev = sim.stop()
+    assert p.returncode == 0, err
+    c = load_session(tmp_path / "s").columns
+    t = c["t_stream_s"]
+    old = (t >= 2.0) & (t < 2.3 - 0.05 - 0.01)        # released more than a period after capture
+    assert old.sum() >= 4
+    assert (c["action"][old] == "stale").all(), c["action"][old]
+    assert ((t > 2.4) & (c["action"] == "sent")).sum() >= 10
+    assert dev.get("state", 0) in (0, 2)
