@@ -197,7 +197,7 @@ def test_missing_liblsl_is_refused_with_where_to_get_it(tmp_path, rt_exe, rt_env
 
 
 def test_a_vanished_stream_holds_goes_safe_and_resumes_when_it_returns(tmp_path, rt_exe, lsl_env_rt):
-    rec = recording_csv(tmp_path / "data", repeats=2)
+    rec = recording_csv(tmp_path / "data", repeats=4)
     x = _samples(rec)
     outlet = _outlet("gc-rt-vanish", source_id="gc-rt-vanish-id")
     go = threading.Event()
@@ -206,7 +206,9 @@ def test_a_vanished_stream_holds_goes_safe_and_resumes_when_it_returns(tmp_path,
     sim = simulator(tmp_path / "sim", "uart")
     try:
         p = start_rt(rt_exe, lsl_env_rt, "--bundle", BUNDLE, "--source", "lsl:gc-rt-vanish?timeout=10", "--sink",
-                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "6", "--quiet")
+                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "9", "--quiet")
+        # 9 s: liblsl reconnects 0.8 to 2.8 s after the new outlet appears (it resolves the
+        # source_id again in waves; tests/online/test_session_lsl.py), so 6 s could end first.
         _wait_started(p, go)
         assert go.wait(30)
         feed.join(30)
@@ -244,3 +246,94 @@ def test_a_vanished_stream_holds_goes_safe_and_resumes_when_it_returns(tmp_path,
     assert ((w > t_back) & (c["action"] == "sent")).sum() >= 10
     assert log.meta["summary"]["end_reason"] == "duration reached"
     assert dev.get("state") == 0
+
+
+def test_a_stream_that_cannot_recover_ends_the_session_as_source_lost(tmp_path, rt_exe, lsl_env_rt):
+    """An outlet without a source_id cannot be found again: its loss ends the session, DISABLE,
+    exit 0 (as gaitcast run: tests/online/test_session_lsl.py)."""
+    rec = recording_csv(tmp_path / "data", repeats=2)
+    x = _samples(rec)
+    info = pylsl.StreamInfo("gc-rt-lost", "EMG", 3, FS, pylsl.cf_float32, "")
+    chans = info.desc().append_child("channels")
+    for c in ("RF", "VL", "BF"):
+        ch = chans.append_child("channel")
+        ch.append_child_value("label", c)
+        ch.append_child_value("unit", "V")
+    outlet = pylsl.StreamOutlet(info, chunk_size=0, max_buffered=30)
+    go = threading.Event()
+    feed = Feeder(outlet, x, go, stop_after_s=2.0)
+    feed.start()
+    sim = simulator(tmp_path / "sim", "uart")
+    try:
+        p = start_rt(rt_exe, lsl_env_rt, "--bundle", BUNDLE, "--source", "lsl:gc-rt-lost?timeout=10", "--sink",
+                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "20", "--quiet")
+        _wait_started(p, go)
+        assert go.wait(30)
+        feed.join(30)
+        del outlet, feed                   # the outlet closes and cannot come back
+        err = p.stderr.read()
+        p.wait(30)
+    finally:
+        dev = sim.stop()
+    assert p.returncode == 0, err
+    log = load_session(tmp_path / "s")
+    assert log.meta["summary"]["end_reason"] == "source lost"
+    assert log.meta["summary"]["source"]["source_id"] == ""
+    assert (log.columns["action"] == "sent").sum() >= 10
+    assert dev.get("state", 0) in (0, 2)   # IDLE (DISABLE), or SAFE if its watchdog tripped first
+
+
+class BurstFeeder(Feeder):
+    """As Feeder, but the chunks due in [at_s, at_s + dur_s) are held back and then pushed in one
+    push_chunk, stamped when they were due (an amplifier's buffer released after a stall)."""
+
+    def __init__(self, outlet, x, go, at_s, dur_s):
+        super().__init__(outlet, x, go)
+        self.at_s, self.dur_s = at_s, dur_s
+
+    def run(self):
+        self.go.wait(60)
+        t0 = time.monotonic()
+        held = []
+        for k in range(0, self.x.shape[0], 5):
+            time.sleep(max(0.0, t0 + (k + 5) / FS - time.monotonic()))
+            if self.at_s <= k / FS < self.at_s + self.dur_s:
+                held.append((self.x[k:k + 5], pylsl.local_clock()))
+                continue
+            if held:
+                xs = np.concatenate([h[0] for h in held])
+                stamps = [st - (len(h) - 1 - j) / FS for h, st in held for j in range(len(h))]
+                self.outlet.push_chunk(np.ascontiguousarray(xs), stamps)
+                held = []
+            self.outlet.push_chunk(self.x[k:k + 5])
+
+
+def test_a_backlog_released_at_once_is_judged_by_each_samples_capture(tmp_path, rt_exe, lsl_env_rt):
+    """300 ms held back and pushed at once: one pull holds it, yet every stride boundary in it
+    older than a period on arrival is stale, not sent in a burst (as gaitcast run's inlet:
+    tests/online/test_session_lsl.py)."""
+    rec = recording_csv(tmp_path / "data", repeats=2)
+    x = _samples(rec)
+    outlet = _outlet("gc-rt-burst")
+    go = threading.Event()
+    feed = BurstFeeder(outlet, x, go, 2.0, 0.3)
+    feed.start()
+    sim = simulator(tmp_path / "sim", "uart")
+    try:
+        p = start_rt(rt_exe, lsl_env_rt, "--bundle", BUNDLE, "--source", "lsl:gc-rt-burst?timeout=10", "--sink",
+                     sim.sink_spec, "--log", tmp_path / "s", "--duration", "4", "--quiet")
+        _wait_started(p, go)
+        assert go.wait(30)
+        err = p.stderr.read()
+        p.wait(60)
+        feed.join(30)
+    finally:
+        dev = sim.stop()
+    assert p.returncode == 0, err
+    c = load_session(tmp_path / "s").columns
+    t = c["t_stream_s"]
+    old = (t >= 2.0) & (t < 2.3 - 0.05 - 0.01)        # released more than a period after capture
+    assert old.sum() >= 4
+    assert (c["action"][old] == "stale").all(), c["action"][old]
+    assert ((t > 2.4) & (c["action"] == "sent")).sum() >= 10
+    assert dev.get("state", 0) in (0, 2)
