@@ -86,7 +86,7 @@ def test_train_dry_run_prints_the_plan_train_pipeline_follows(tmp_path, tiny_fol
     from gaitcast.training.run import split_target, train_pipeline
 
     out = tmp_path / "dry"
-    args = ["--target", "S03", "--epochs", "2", *TINY_SET]
+    args = ["--target", "S03", "--epochs", "2", "--variant", "A,B,C", *TINY_SET]
     assert main(["train", "--data", str(tiny_folder), "--out", str(out), "--dry-run", *args]) == 0
     printed = capsys.readouterr().out
     plan, end = json.JSONDecoder().raw_decode(printed)
@@ -96,10 +96,22 @@ def test_train_dry_run_prints_the_plan_train_pipeline_follows(tmp_path, tiny_fol
     assert set(plan["steps"]) == {"timing", "main", "finetune"} and plan["steps"]["main"]["epochs"] == 2
     # the numbers are the ones training then uses
     over = parse_set(TINY_SET[1::2])
-    over.update(main={"epochs": 2, "patience": 0}, timing={"epochs": 2, "patience": 0})
+    over.update(main={"epochs": 2, "patience": 0}, timing={"epochs": 2, "patience": 0}, model={"variant": "A,B,C"})
     cfg = load_config(overrides=over)
     tr, ca, _ = split_target(tiny_dataset, "S03", cfg)
     run = train_pipeline(tr, ca, cfg, progress=False)
     for k, s in plan["steps"].items():
         assert s["train_windows"] == run.steps[k]["windows"], k
         assert s["optimizer_steps_max"] == run.steps[k]["optimizer_steps_run"], k
+
+
+def test_default_variant_is_the_detached_decoupling_without_a_timing_predictor(tmp_path, tiny_folder, capsys):
+    """The default follows issue 20's evidence (docs/model.md, "Defaults"): proposed A,D, whose plan
+    has no timing step; the paper's A,B,C is one flag away."""
+    from gaitcast.training.config import load_config
+
+    assert load_config()["model"]["variant"] == "A,D"
+    args = ["--target", "S03", "--epochs", "2", *TINY_SET]
+    assert main(["train", "--data", str(tiny_folder), "--out", str(tmp_path / "d"), "--dry-run", *args]) == 0
+    plan, _ = json.JSONDecoder().raw_decode(capsys.readouterr().out)
+    assert plan["model"] == "proposed" and set(plan["steps"]) == {"main", "finetune"}

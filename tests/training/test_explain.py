@@ -35,7 +35,7 @@ def one_informative_channel(ds, keep: int, seed: int = 0):
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory, tiny_dataset, tiny_config):
     """A tiny proposed A,B,C run (timing predictor, filter, decoder), trained for real."""
-    cfg = tiny_config()
+    cfg = tiny_config(model={"variant": "A,B,C"})
     tr, ca, te = split_target(tiny_dataset, "S03", cfg)
     out = tmp_path_factory.mktemp("run")
     return train_pipeline(tr, ca, cfg, out=out, progress=False), out, te

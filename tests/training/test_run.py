@@ -18,7 +18,7 @@ from gaitcast.training.run_folder import load_run  # noqa: E402
 
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory, tiny_dataset, tiny_config):
-    cfg = tiny_config()
+    cfg = tiny_config(model={"variant": "A,B,C"})   # the paper's pipeline: timing predictor, masks, filter
     tr, ca, te = split_target(tiny_dataset, "S03", cfg)
     out = tmp_path_factory.mktemp("run")
     run = train_pipeline(tr, ca, cfg, out=out, progress=False)

@@ -73,9 +73,9 @@ class Progress:
         self.out(f"    {text}", flush=True)
 
 
-def _config(plan: DemoPlan, model: str, target: str):
+def _config(plan: DemoPlan, model: str, target: str, variant: str | None = None):
     from gaitcast.training.config import load_config  # deferred: torch (train extra)
-    over = {"model": {"name": model}, "optim": {"seed": plan.seed, "threads": 1, "batch_size": plan.batch_size,
+    over = {"model": {"name": model, **({"variant": variant} if variant else {})}, "optim": {"seed": plan.seed, "threads": 1, "batch_size": plan.batch_size,
                                                 "cosine_period": plan.cosine_period},
             "data": {"max_windows": plan.max_windows},
             "timing": {"epochs": plan.timing_epochs}, "main": {"epochs": plan.main_epochs},
@@ -90,9 +90,11 @@ def _offline(run, recs) -> dict:
 
 
 def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quantize: str = "none",
-             budget_deg: float | None = None, view: str | None = None, view_public: bool = False) -> dict:
+             budget_deg: float | None = None, view: str | None = None, view_public: bool = False,
+             variant: str | None = None) -> dict:
     """The demo; `view` ([HOST:]PORT) serves the live view of its session from the start (the page
-    waits while the models train)."""
+    waits while the models train). `variant`: the proposed model's switches (default: gaitcast
+    train's, training/defaults.toml; "A,B,C" is the paper's model)."""
     out = Path(out)
     for old in ("session", "device"):          # a rerun must not mix in an earlier run's logs
         if (out / old).is_dir():
@@ -101,15 +103,17 @@ def run_demo(out, quick: bool = False, link: str = "uart", print_fn=print, quant
     if view is not None:
         viewer = start_view(out / "session", view, view_public, print_fn=lambda m: print_fn(m, flush=True))
     try:
-        return _run_demo(out, quick, link, print_fn, quantize, budget_deg)
+        return _run_demo(out, quick, link, print_fn, quantize, budget_deg, variant)
     finally:
         if viewer is not None:
             viewer.stop()
 
 
-def _run_demo(out, quick: bool, link: str, print_fn, quantize: str, budget_deg: float | None = None) -> dict:
+def _run_demo(out, quick: bool, link: str, print_fn, quantize: str, budget_deg: float | None = None,
+              variant: str | None = None) -> dict:
     from gaitcast.training.export import export_run  # deferred: torch (train extra)
     from gaitcast.training.run import split_target, train_pipeline  # deferred: torch (train extra)
+    from gaitcast.training.models import Variant  # deferred: torch (train extra)
     plan = QUICK if quick else FULL
     out.mkdir(parents=True, exist_ok=True)
     pr = Progress(8, print_fn)
@@ -121,17 +125,20 @@ def _run_demo(out, quick: bool, link: str, print_fn, quantize: str, budget_deg: 
                         duration_s=plan.duration_s, seed=plan.seed)
     save_dataset(ds, out / "data")
     target = ds.subjects()[-1]
-    cfg_p = _config(plan, "proposed", target)
+    cfg_p = _config(plan, "proposed", target, variant)
     train, calib, test = split_target(ds, target, cfg_p)
+    v = Variant.parse(cfg_p["model"]["variant"])
+    vname = str(v)
+    proposed_label = f"proposed model ({vname})" + (" + timing predictor" if v.B or v.C else "")
     test = [r for r in test if all(r.key != c.key for c in calib)] or test
     pr.note(f"held-out subject {target}: calibration {', '.join(r.key for r in calib)}; "
             f"test {', '.join(r.key for r in test)}")
 
     runs = {}
-    for k, (name, label) in enumerate((("proposed", "proposed model (A,B,C) + timing predictor"),
+    for k, (name, label) in enumerate((("proposed", proposed_label),
                                        ("stcnn", "baseline (spatio-temporal CNN)"))):
         pr.stage(f"train the {label} on {len(train)} recordings, fine-tune on {target}")
-        cfg = _config(plan, name, target)
+        cfg = _config(plan, name, target, variant if name == "proposed" else None)
         t0 = time.monotonic()
         runs[name] = train_pipeline(train, calib, cfg, out=out / "runs" / name, progress=True,
                                     log=pr.note)
@@ -142,7 +149,7 @@ def _run_demo(out, quick: bool, link: str, print_fn, quantize: str, budget_deg: 
     for name, a in acc.items():
         pr.note(f"{name:9s} RMSE {a['rmse']:.2f} deg  NRMSE {a['nrmse']:.3f}  R2 {a['r2']:.3f}")
 
-    pr.stage("export the proposed model as a bundle (ONNX + manifest)"
+    pr.stage(f"export the proposed model ({vname}) as a bundle (ONNX + manifest)"
              + (", precision measured here (--quantize auto)" if quantize == "auto" else
                 f", weights quantised ({quantize})" if quantize != "none" else ""))
     choice = None
@@ -189,6 +196,7 @@ def _run_demo(out, quick: bool, link: str, print_fn, quantize: str, budget_deg: 
         "r2_proposed": acc["proposed"]["r2"], "rmse_baseline": acc["stcnn"]["rmse"],
         "nrmse_baseline": acc["stcnn"]["nrmse"], "r2_baseline": acc["stcnn"]["r2"],
         "held_out_subject": target, "streamed_recording": rec.key, "link": link, "quick": quick,
+        "proposed_variant": vname,
         "quantize": quantize,
         "loop": s.get("loop", {}), "device": {k: v for k, v in device.items() if not isinstance(v, (dict, list))},
         "demo_seconds": round(time.monotonic() - t_start, 1),
@@ -199,7 +207,7 @@ def _run_demo(out, quick: bool, link: str, print_fn, quantize: str, budget_deg: 
         f"Held-out subject **{target}**, trained on the other {plan.subjects - 1} subjects and fine-tuned on "
         f"its calibration trial ({', '.join(r.key for r in calib)}).", "",
         "| model | RMSE (deg) | NRMSE | R² |", "|---|---|---|---|",
-        f"| proposed (A,B,C) | {acc['proposed']['rmse']:.2f} | {acc['proposed']['nrmse']:.3f} | {acc['proposed']['r2']:.3f} |",
+        f"| proposed ({vname}) | {acc['proposed']['rmse']:.2f} | {acc['proposed']['nrmse']:.3f} | {acc['proposed']['r2']:.3f} |",
         f"| baseline (ST-CNN) | {acc['stcnn']['rmse']:.2f} | {acc['stcnn']['nrmse']:.3f} | {acc['stcnn']['r2']:.3f} |",
         "", f"Demo settings: {'--quick' if quick else 'default'} ({plan}).", ""])
     summary = write_report(out / "session", out, extra_md=md, extra_summary=extra)
@@ -214,7 +222,7 @@ def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
     print_fn("")
     print_fn(f"gaitcast demo summary ({out_dir}/report.md)")
     print_fn(f"  accuracy on held-out subject {s['held_out_subject']} (offline):")
-    print_fn(f"    proposed  RMSE {f(s['rmse_proposed'])} deg  NRMSE {f(s['nrmse_proposed'], 3)}  R2 {f(s['r2_proposed'], 3)}")
+    print_fn(f"    proposed ({s.get('proposed_variant', 'A,B,C')})  RMSE {f(s['rmse_proposed'])} deg  NRMSE {f(s['nrmse_proposed'], 3)}  R2 {f(s['r2_proposed'], 3)}")
     print_fn(f"    baseline  RMSE {f(s['rmse_baseline'])} deg  NRMSE {f(s['nrmse_baseline'], 3)}  R2 {f(s['r2_baseline'], 3)}")
     print_fn(f"    online (targets sent) RMSE {f(s['rmse_online'])} deg")
     print_fn(f"  end-to-end latency (sample arrival -> device {s['e2e_ends_at']}): p50 {f(s['e2e_p50_ms'], 3)} ms, "

@@ -8,8 +8,8 @@ from gaitcast.view.cli_args import add_view_option
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="train, export, and run online against the simulated exoskeleton",
-                       description="On synthetic data: train the timing predictor, the proposed model and "
-                                   "the baseline on all subjects but one, export a bundle, start the "
+                       description="On synthetic data: train the proposed model (with its timing predictor when the "
+                                   "variant has B or C) and the baseline on all subjects but one, export a bundle, start the "
                                    "exoskeleton simulator on a pseudo-terminal, stream the held-out "
                                    "subject in real time through the C++ loop, and write DIR/report.md, "
                                    "the figures and DIR/summary.json.")
@@ -25,6 +25,9 @@ def register(sub) -> None:
                         "none = float32; w8 / int8 = that scheme")
     p.add_argument("--budget", type=float, default=None,
                    help="--quantize auto: accuracy budget, deg RMSE vs float32 (default 0.1)")
+    p.add_argument("--variant", default=None,
+                   help="switches of the proposed model it deploys (default: gaitcast train's, A,D; the "
+                        "paper's model is A,B,C; docs/model.md, \"Defaults\")")
     add_view_option(p, optional_port=True, what="watch the streamed session live")
     p.set_defaults(func=run)
 
@@ -33,6 +36,6 @@ def run(args) -> int:
     if args.budget is not None and args.quantize != "auto":
         raise ConfigError("--budget only applies to --quantize auto")
     s = run_demo(args.out, quick=args.quick, link=args.link, quantize=args.quantize, budget_deg=args.budget,
-                 view=args.view, view_public=args.view_public)
+                 view=args.view, view_public=args.view_public, variant=args.variant)
     print_demo_summary(s, args.out)
     return 0
