@@ -37,8 +37,9 @@ from gaitcast.online.session_log import load_session
 QUERIES = {"GET_STATUS", "GET_CONFIG", "PING"}
 # The session as §3 allows it: limits, ENABLE, targets, and after a watchdog trip (a host held up
 # over 150 ms by a loaded machine) the only way back, CLEAR_FAULTS then ENABLE; DISABLE at the end.
+# A trip in the session's last moments may end it before the host re-enables (seen at load ~5).
 SKELETON = (r"SET_CONFIG CLEAR_FAULTS ENABLE SET_TARGET"
-            r"( WATCHDOG_TRIP( SET_TARGET)? CLEAR_FAULTS ENABLE SET_TARGET)* DISABLE")
+            r"( WATCHDOG_TRIP( SET_TARGET)? CLEAR_FAULTS ENABLE SET_TARGET)*( WATCHDOG_TRIP( SET_TARGET)?)? DISABLE")
 
 
 def _bundle_limits():
