@@ -40,7 +40,7 @@ def test_quick_demo_writes_report_summary_bundle_and_logs(tmp_path):
         assert k in s, k
     for k in ("rmse_proposed", "rmse_baseline"):
         assert math.isfinite(s[k]) and 0 < s[k] < 90, (k, s[k])
-    # issue 14's first impression: the quick demo tracks the held-out subject (README: R2 0.95 here),
+    # issue 14's first impression: the quick demo tracks the held-out subject (README: R2 0.92 here),
     # offline and streamed through the loop; 0.8 leaves room for another CPU's float rounding
     for k in ("r2_proposed", "r2_online"):
         assert s[k] >= 0.8, (k, s[k])
