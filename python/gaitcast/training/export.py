@@ -212,12 +212,10 @@ def export_models(out, *, model, channels, fs: float, window_length: int, stride
     qkind = check_kind("int8" if int8 and quantize == "none" else quantize)
     if int8 and qkind != "int8":
         raise ConfigError(f"int8=True and quantize={quantize!r} ask for two schemes; pass one")
-    traced = trace_models(model=model, timing=timing, channels=channels, n_random=n_random, real_windows=real_windows,
-                          decoupled=decoupled,
-                          bundle=dict(channels=channels, fs=fs, window_length=window_length, stride=stride,
-                                      horizon=horizon, design=design, mean=mean, std=std, mask=mask,
-                                      decoupled=decoupled, activation_filter=activation_filter, safety=safety,
-                                      quality=quality, provenance=provenance))
+    traced = trace_models(model=model, timing=timing, real_windows=real_windows, n_random=n_random,
+                          channels=channels, fs=fs, window_length=window_length, stride=stride, horizon=horizon,
+                          design=design, mean=mean, std=std, mask=mask, decoupled=decoupled,
+                          activation_filter=activation_filter, safety=safety, quality=quality, provenance=provenance)
     return write_traced(traced, out, qkind, accuracy_recording=accuracy_recording, overwrite=overwrite)
 
 
@@ -231,12 +229,14 @@ class TracedModels:
     timing_bytes: bytes | None
     checks: dict
     parity: dict
-    bundle: dict
+    bundle: dict           # write_bundle's other keyword arguments
 
 
-def trace_models(*, model, timing, channels, n_random: int, real_windows, decoupled: bool, bundle: dict) -> TracedModels:
-    """Trace both networks and gate them against torch (PARITY_TOL)."""
-    C, L = len(channels), int(bundle["window_length"])
+def trace_models(*, model, timing=None, real_windows=None, n_random: int = 8, **bundle) -> TracedModels:
+    """Trace both networks and gate them against torch (PARITY_TOL). `bundle`: write_bundle's keyword
+    arguments besides the ONNX files (channels, fs, window_length, ..., provenance)."""
+    C, L, decoupled = len(bundle["channels"]), int(bundle["window_length"]), bool(bundle["decoupled"])
+    bundle["window_length"] = L
     names = ("pattern", "amplitude") if decoupled else ("angle",)
     model_bytes = export_onnx(model, C, L, names)
     timing_bytes = export_onnx(timing, C, L, ("phase",)) if timing is not None else None
@@ -260,12 +260,8 @@ def write_traced(t: TracedModels, out, qkind: str = "none", *, accuracy_recordin
     parity, quant = dict(t.parity), None
 
     def write(dst, mb, tb, q, over):
-        b = t.bundle
-        write_bundle(dst, channels=b["channels"], fs=b["fs"], window_length=b["window_length"], stride=b["stride"],
-                     horizon=b["horizon"], design=b["design"], mean=b["mean"], std=b["std"], model_onnx=mb,
-                     timing_onnx=tb, mask=b["mask"], decoupled=b["decoupled"],
-                     activation_filter=b["activation_filter"], safety=b["safety"], quality=b["quality"],
-                     provenance={**(b["provenance"] or {}), "parity": parity}, overwrite=over, quantization=q)
+        write_bundle(dst, **{**t.bundle, "provenance": {**(t.bundle.get("provenance") or {}), "parity": parity}},
+                     model_onnx=mb, timing_onnx=tb, overwrite=over, quantization=q)
 
     model_bytes, timing_bytes = t.model_bytes, t.timing_bytes
     if qkind != "none":
@@ -350,9 +346,7 @@ def export_run(run, out, *, safety=None, quality=None, overwrite=False, data_raw
         [accuracy_recording] if accuracy_recording is not None else []
     # One trace for every candidate, made on the first candidate (after export_auto has checked its
     # arguments); export_auto measures the candidates' accuracy itself.
-    trace_once = functools.cache(lambda: trace_models(
-        model=args["model"], timing=args["timing"], channels=args["channels"], n_random=8, real_windows=real,
-        decoupled=decoupled, bundle={k: v for k, v in args.items() if k not in ("model", "timing", "real_windows")}))
+    trace_once = functools.cache(lambda: trace_models(**args))
     return export_auto(lambda kind, dst: write_traced(trace_once(), dst, kind), out, recs, overwrite=overwrite,
                        **(choice or {}))
 
