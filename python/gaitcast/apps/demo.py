@@ -75,8 +75,9 @@ class Progress:
 
 def _config(plan: DemoPlan, model: str, target: str, variant: str | None = None):
     from gaitcast.training.config import load_config  # deferred: torch (train extra)
-    over = {"model": {"name": model, **({"variant": variant} if variant else {})}, "optim": {"seed": plan.seed, "threads": 1, "batch_size": plan.batch_size,
-                                                "cosine_period": plan.cosine_period},
+    model_table = {"name": model, **({"variant": variant} if variant else {})}
+    over = {"model": model_table, "optim": {"seed": plan.seed, "threads": 1, "batch_size": plan.batch_size,
+                                            "cosine_period": plan.cosine_period},
             "data": {"max_windows": plan.max_windows},
             "timing": {"epochs": plan.timing_epochs}, "main": {"epochs": plan.main_epochs},
             "finetune": {"target": target, "epochs": plan.finetune_epochs}}
@@ -222,7 +223,7 @@ def print_demo_summary(s: dict, out_dir, print_fn=print) -> None:
     print_fn("")
     print_fn(f"gaitcast demo summary ({out_dir}/report.md)")
     print_fn(f"  accuracy on held-out subject {s['held_out_subject']} (offline):")
-    print_fn(f"    proposed ({s.get('proposed_variant', 'A,B,C')})  RMSE {f(s['rmse_proposed'])} deg  NRMSE {f(s['nrmse_proposed'], 3)}  R2 {f(s['r2_proposed'], 3)}")
+    print_fn(f"    proposed ({s['proposed_variant']})  RMSE {f(s['rmse_proposed'])} deg  NRMSE {f(s['nrmse_proposed'], 3)}  R2 {f(s['r2_proposed'], 3)}")
     print_fn(f"    baseline  RMSE {f(s['rmse_baseline'])} deg  NRMSE {f(s['nrmse_baseline'], 3)}  R2 {f(s['r2_baseline'], 3)}")
     print_fn(f"    online (targets sent) RMSE {f(s['rmse_online'])} deg")
     print_fn(f"  end-to-end latency (sample arrival -> device {s['e2e_ends_at']}): p50 {f(s['e2e_p50_ms'], 3)} ms, "
