@@ -10,39 +10,11 @@ import numpy as np
 import pytest
 
 from conftest import make_recording
+from lsl_helpers import bound_sockets
 from gaitcast.online.errors import SourceError
 from gaitcast.online.lsl_outlet import LslReplay
 from gaitcast.online.sources import check_against_bundle, open_source
 from gaitcast.online.sources.lsl import LslSource
-
-
-def _own_sockets() -> list[tuple[str, str, int]]:
-    """(protocol, local address, port) of this process's bound sockets, from /proc."""
-    inodes = set()
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            link = os.readlink(f"/proc/self/fd/{fd}")
-        except OSError:
-            continue
-        if link.startswith("socket:["):
-            inodes.add(link[8:-1])
-    out = []
-    for proto in ("tcp", "udp", "tcp6", "udp6"):
-        try:
-            lines = open(f"/proc/self/net/{proto}").read().splitlines()[1:]
-        except OSError:
-            continue
-        for ln in lines:
-            f = ln.split()
-            if f[9] not in inodes:
-                continue
-            hexaddr, hexport = f[1].split(":")
-            if proto.endswith("6"):
-                addr = "v6:" + hexaddr
-            else:
-                addr = ".".join(str(int(hexaddr[i:i + 2], 16)) for i in (6, 4, 2, 0))
-            out.append((proto, addr, int(hexport, 16)))
-    return out
 
 
 MULTICAST_PORT = 16571  # liblsl's default discovery port; the loopback config keeps it
@@ -73,7 +45,7 @@ def test_lsl_loopback_roundtrip_and_metadata():
             check_against_bundle(src, rec.channels, rec.emg_fs, "mV")
         th.start()
         blocks = _drain(src, rec.emg.shape[0])
-        socks = _own_sockets()
+        socks = bound_sockets()
     finally:
         pub.stop()
         th.join(5)

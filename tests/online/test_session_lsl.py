@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from lsl_helpers import emg_outlet
 from session_fixtures import bundle_recording
 from test_session import _check_bookkeeping, _run
 from gaitcast.cli.cmd_run import print_summary
@@ -20,13 +21,7 @@ FS = 500.0
 
 
 def _outlet(name, source_id):
-    info = pylsl.StreamInfo(name, "EMG", 3, FS, pylsl.cf_float32, source_id)
-    chans = info.desc().append_child("channels")
-    for c in ("RF", "VL", "BF"):
-        ch = chans.append_child("channel")
-        ch.append_child_value("label", c)
-        ch.append_child_value("unit", "V")
-    return pylsl.StreamOutlet(info, chunk_size=0, max_buffered=30)
+    return emg_outlet(pylsl, name, source_id, fs=FS)
 
 
 class Feeder(threading.Thread):

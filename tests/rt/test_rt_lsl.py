@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from lsl_helpers import bound_sockets, emg_outlet
 from rt_util import BUNDLE, lsl_library_path, recording_csv, run_rt, simulator, start_rt
 from gaitcast.online import lsl_env
 from gaitcast.online.session_log import load_session
@@ -25,13 +26,7 @@ def _samples(csv_path):
 
 
 def _outlet(name, channels=("RF", "VL", "BF"), fs=FS, source_id=None):
-    info = pylsl.StreamInfo(name, "EMG", len(channels), fs, pylsl.cf_float32, source_id or f"gc-rt-{name}")
-    chans = info.desc().append_child("channels")
-    for c in channels:
-        ch = chans.append_child("channel")
-        ch.append_child_value("label", c)
-        ch.append_child_value("unit", "V")
-    return pylsl.StreamOutlet(info, chunk_size=0, max_buffered=30)
+    return emg_outlet(pylsl, name, f"gc-rt-{name}" if source_id is None else source_id, channels, fs)
 
 
 class Feeder(threading.Thread):
@@ -61,31 +56,6 @@ def _wait_started(p, go):
             if line.startswith("gaitcast-rt: lsl:"):
                 go.set()
     threading.Thread(target=watch, daemon=True).start()
-
-
-def _sockets(pid):
-    """(protocol, local address, port) of the process's bound sockets, from /proc."""
-    inodes = set()
-    for fd in os.listdir(f"/proc/{pid}/fd"):
-        try:
-            link = os.readlink(f"/proc/{pid}/fd/{fd}")
-        except OSError:
-            continue
-        if link.startswith("socket:["):
-            inodes.add(link[8:-1])
-    out = []
-    for proto in ("tcp", "udp", "tcp6", "udp6"):
-        try:
-            lines = open(f"/proc/{pid}/net/{proto}").read().splitlines()[1:]
-        except OSError:
-            continue
-        for ln in lines:
-            f = ln.split()
-            if f[9] in inodes:
-                a, port = f[1].split(":")
-                addr = "v6:" + a if proto.endswith("6") else ".".join(str(int(a[i:i + 2], 16)) for i in (6, 4, 2, 0))
-                out.append((proto, addr, int(port, 16)))
-    return out
 
 
 def _sent(folder):
@@ -128,7 +98,7 @@ def test_lsl_stream_gives_the_replays_targets_on_loopback_only(tmp_path, rt_exe,
         _wait_started(p, go)
         assert go.wait(30), p.stderr.read() if p.poll() is not None else "no start line"
         time.sleep(0.5)
-        socks = _sockets(p.pid)
+        socks = bound_sockets(p.pid)
         feed.join(60)
         time.sleep(1.0)                    # the last blocks reach the inlet
         p.terminate()                      # an LSL stream has no end: SIGTERM ends the session
@@ -253,13 +223,7 @@ def test_a_stream_that_cannot_recover_ends_the_session_as_source_lost(tmp_path, 
     exit 0 (as gaitcast run: tests/online/test_session_lsl.py)."""
     rec = recording_csv(tmp_path / "data", repeats=2)
     x = _samples(rec)
-    info = pylsl.StreamInfo("gc-rt-lost", "EMG", 3, FS, pylsl.cf_float32, "")
-    chans = info.desc().append_child("channels")
-    for c in ("RF", "VL", "BF"):
-        ch = chans.append_child("channel")
-        ch.append_child_value("label", c)
-        ch.append_child_value("unit", "V")
-    outlet = pylsl.StreamOutlet(info, chunk_size=0, max_buffered=30)
+    outlet = _outlet("gc-rt-lost", source_id="")
     go = threading.Event()
     feed = Feeder(outlet, x, go, stop_after_s=2.0)
     feed.start()
